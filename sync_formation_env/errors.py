@@ -1,0 +1,59 @@
+"""Tracking and synchronisation errors (SPEC §3), batched over ``(B, N)``.
+
+    e_i = q_i^d − q_i                         position error (world frame)
+    ε_i = c_i e_i − c_{i+1} e_{i+1}           synchronisation error with the next ring neighbour
+
+Indices are taken modulo N (a ring). The coupled error ``E_i`` and the controller's ``u_i``, ``r_i``
+involve an integral and gains: they belong to the controller (``baselines``), not to the engine.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .dynamics import THETA, V
+from .formation import FormationTargets
+
+__all__ = ["FormationErrors", "compute_errors", "ring_next", "ring_prev"]
+
+
+def ring_next(x: np.ndarray) -> np.ndarray:
+    """``x[:, (i + 1) mod N]`` along the robot axis (axis 1)."""
+    return np.roll(x, -1, axis=1)
+
+
+def ring_prev(x: np.ndarray) -> np.ndarray:
+    """``x[:, (i − 1) mod N]`` along the robot axis (axis 1)."""
+    return np.roll(x, 1, axis=1)
+
+
+class FormationErrors(NamedTuple):
+    """Errors of every robot, shapes ``(B, N, 2)`` in the world frame."""
+
+    e: np.ndarray  #: position error e_i [m]
+    e_dot: np.ndarray  #: ė_i [m/s]
+    ce: np.ndarray  #: c_i e_i (scaled error) [m]
+    ce_dot: np.ndarray  #: d/dt (c_i e_i) [m/s]
+    sync: np.ndarray  #: ε_i = c_i e_i − c_{i+1} e_{i+1} [m]
+    sync_dot: np.ndarray  #: ε̇_i [m/s]
+    q_dot: np.ndarray  #: the robot's world velocity q̇_i = v (cos θ, sin θ) [m/s]
+
+
+def compute_errors(state: np.ndarray, targets: FormationTargets) -> FormationErrors:
+    """Position and synchronisation errors and their rates.
+
+    :param state: robot states ``(B, N, 5)``.
+    :param targets: the formation evaluated at the same times.
+    """
+    theta = state[..., THETA]
+    v = state[..., V]
+    q_dot = np.stack([v * np.cos(theta), v * np.sin(theta)], axis=-1)
+    e = targets.q - state[..., :2]
+    e_dot = targets.q_dot - q_dot
+    ce = targets.c * e
+    ce_dot = targets.c_dot * e + targets.c * e_dot
+    sync = ce - ring_next(ce)
+    sync_dot = ce_dot - ring_next(ce_dot)
+    return FormationErrors(e, e_dot, ce, ce_dot, sync, sync_dot, q_dot)

@@ -1,0 +1,1 @@
+"""Residual-RL training on stable-baselines3 (optional extra ``train``)."""
