@@ -1,0 +1,191 @@
+"""Evaluate named policies (or model files) on named scenarios over several seeds.
+
+``python -m baselines.evaluate --scenario paper --out results/paper`` (console script
+``sync-formation-evaluate``) writes into ``--out``:
+
+* ``episodes.csv``, ``episodes.json`` — one row per (policy, scenario, torque limit, seed) with every
+  metric of :mod:`baselines.metrics`;
+* ``summary.json`` — a list with one object per (policy, scenario, torque limit): ``policy``,
+  ``scenario``, ``torque_limit``, ``seeds`` and the mean over seeds of every metric (plus ``<metric>_ci95``);
+* ``summary.md`` — the same as a Markdown table, mean ± 95% half-width over seeds;
+* ``fig2_trajectories_<scenario>_<policy>.png`` and ``fig3_errors_<scenario>_<policy>.png`` (seed
+  of the first episode), and with ``--video`` ``episode_<scenario>_<policy>.gif``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from sync_formation_env.scenarios import make_config, scenario_names
+
+from . import POLICY_NAMES, load_policy
+from .metrics import METRIC_NAMES, episode_metrics, summarise
+from .rollout import run_episodes
+
+__all__ = ["main", "parse_seeds", "evaluate"]
+
+_TABLE_METRICS = (
+    ("rms_position_error", "RMS e [m]"), ("peak_position_error", "peak e [m]"), ("final_position_error", "final e [m]"),
+    ("rms_sync_error", "RMS ε [m]"), ("peak_sync_error", "peak ε [m]"), ("final_sync_error", "final ε [m]"),
+    ("settling_time", "settle [s]"), ("control_effort", "RMS τ [N·m]"), ("saturated_fraction", "sat."),
+    ("terminated", "early end"), ("return", "return"),
+)  # fmt: skip
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"5"`` -> seeds 0..4; ``"3,7,11"`` -> those seeds; ``"10-14"`` -> 10..14."""
+    try:
+        if "," in text:
+            seeds = [int(s) for s in text.split(",") if s.strip()]
+        elif "-" in text.strip("-"):
+            lo, hi = text.split("-")
+            seeds = list(range(int(lo), int(hi) + 1))
+        else:
+            n = int(text)
+            if n < 1:
+                raise ValueError
+            seeds = list(range(n))
+    except ValueError:
+        raise ValueError(f"--seeds must be a count >= 1, a list '3,7,11' or a range '10-14', got {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise ValueError(f"--seeds must name seeds >= 0, got {text!r}")
+    return seeds
+
+
+def _torque(text: str) -> float:
+    v = float(text)
+    if not (v > 0):
+        raise ValueError(f"--torque-limit must be > 0 N·m or 'inf', got {text!r}")
+    return v
+
+
+def _fmt(x: float) -> str:
+    if not math.isfinite(x):
+        return "–"
+    return f"{x:.3g}" if abs(x) < 1e4 else f"{x:.2e}"
+
+
+def evaluate(
+    policies: list[str],
+    scenarios: list[str],
+    seeds: list[int],
+    out: Path,
+    torque_limits: list[float | None],
+    max_steps: int | None = None,
+    figures: bool = True,
+    video: bool = False,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Run every (policy, scenario, torque limit) over ``seeds``, write the outputs, return the summary rows."""
+    out.mkdir(parents=True, exist_ok=True)
+    combos = [(sc, tl, p) for sc in scenarios for tl in torque_limits for p in policies]
+    rows: list[dict[str, Any]] = []
+    summary: list[dict[str, Any]] = []
+    from tqdm import tqdm
+
+    for sc, tl, pname in tqdm(combos, desc="evaluate", unit="run", disable=not progress):
+        over: dict[str, Any] = {}
+        if tl is not None:
+            over = {"torque_limit": tl} if math.isfinite(tl) else {"torque_limit": tl, "action_mode": "physical"}
+        cfg = make_config(sc, **over)
+        policy = load_policy(pname, cfg)
+        trace = run_episodes(cfg, policy, seeds, max_steps=max_steps)
+        eps = episode_metrics(trace)
+        tag = {"policy": pname, "scenario": sc, "torque_limit": cfg.torque_limit}
+        for seed, ep in zip(seeds, eps, strict=True):
+            rows.append({**tag, "seed": seed, **ep})
+        stats = summarise(eps)
+        summary.append(
+            {
+                **tag,
+                "seeds": len(seeds),
+                **{k: stats[k]["mean"] for k in METRIC_NAMES},
+                **{f"{k}_ci95": stats[k]["ci95"] for k in METRIC_NAMES},
+            }  # fmt: skip
+        )
+        suffix = f"{sc}_{pname}" + ("" if tl is None else f"_tau{_fmt(cfg.torque_limit)}")
+        if figures:
+            from .figures import plot_errors, plot_trajectories
+
+            title = f"{pname} on {sc} (τ_max = {_fmt(cfg.torque_limit)} N·m, seed {seeds[0]})"
+            plot_trajectories(trace, out / f"fig2_trajectories_{suffix}.png", title=title)
+            plot_errors(trace, out / f"fig3_errors_{suffix}.png", title=title)
+        if video:
+            from .figures import save_video
+
+            save_video(cfg, load_policy(pname, cfg), seeds[0], out / f"episode_{suffix}.gif")
+    _write(out, rows, summary)
+    return summary
+
+
+def _json_safe(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    return x
+
+
+def _write(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]]) -> None:
+    with open(out / "episodes.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    safe_rows = [{k: _json_safe(v) for k, v in r.items()} for r in rows]
+    (out / "episodes.json").write_text(json.dumps(safe_rows, indent=1))
+    safe_summary = [{k: _json_safe(v) for k, v in r.items()} for r in summary]
+    (out / "summary.json").write_text(json.dumps(safe_summary, indent=1))
+    head = ["policy", "scenario", "τ_max [N·m]"] + [h for _, h in _TABLE_METRICS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in summary:
+        cells = [r["policy"], r["scenario"], _fmt(r["torque_limit"])]
+        for k, _ in _TABLE_METRICS:
+            m, ci = r[k], r[f"{k}_ci95"]
+            cells.append(_fmt(m) if not (math.isfinite(ci) and ci > 0) else f"{_fmt(m)} ± {_fmt(ci)}")
+        lines.append("| " + " | ".join(cells) + " |")
+    n = summary[0]["seeds"] if summary else 0
+    note = f"\nMean ± 95% half-width over {n} seeds (metrics: baselines/metrics.py).\n"
+    (out / "summary.md").write_text("\n".join(lines) + "\n" + note)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="sync-formation-evaluate", description=__doc__.split("\n\n")[0])
+    p.add_argument("--policy", nargs="+", default=["synchronous"],
+                   help=f"policy names or model files; names: {', '.join(POLICY_NAMES)}")  # fmt: skip
+    p.add_argument(
+        "--scenario", nargs="+", default=["paper"], help=f"scenario names or 'all' ({', '.join(scenario_names())})"
+    )
+    p.add_argument("--seeds", default="5", help="how many (N -> seeds 0..N-1), a list '3,7,11' or a range '10-14'")
+    p.add_argument("--out", default="results/eval", help="output folder")
+    p.add_argument("--torque-limit", nargs="+", default=None,
+                   help="override τ_max [N·m] (one or more; 'inf' = unlimited, physical action units)")  # fmt: skip
+    p.add_argument("--steps", type=int, default=None, help="cap the steps per episode (default: the whole horizon)")
+    p.add_argument("--no-figures", action="store_true", help="skip Fig. 2 / Fig. 3")
+    p.add_argument("--video", action="store_true", help="also write an animated GIF of the first seed's episode")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    try:
+        scenarios = list(scenario_names()) if args.scenario == ["all"] else list(args.scenario)
+        unknown = [s for s in scenarios if s not in scenario_names()]
+        if unknown:
+            raise ValueError(f"unknown scenario(s) {unknown}; available: {', '.join(scenario_names())} or 'all'")
+        seeds = parse_seeds(args.seeds)
+        limits: list[float | None] = [None] if args.torque_limit is None else [_torque(t) for t in args.torque_limit]
+        if args.steps is not None and args.steps < 1:
+            raise ValueError(f"--steps must be >= 1, got {args.steps}")
+        summary = evaluate(args.policy, scenarios, seeds, Path(args.out), limits, args.steps,
+                           figures=not args.no_figures, video=args.video, progress=not args.no_progress)  # fmt: skip
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print((Path(args.out) / "summary.md").read_text())
+    print(f"wrote {len(summary)} summary rows to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
