@@ -12,14 +12,21 @@ cannot produce ``f_i`` (only its component along the heading), so the force is *
 
 * ``heading`` (the paper's): push ``F = f_i·h_i`` along the heading and steer with the computed-torque
   law ``ω̇ = θ̈^d + k_v(θ̇^d − ω) + k_p wrap(θ^d − θ)`` toward ``θ^d``, the direction of the desired
-  position. Degenerate cases: ``θ^d`` is undefined at ``e_i = 0``: the steering terms are blended by
+  position (``θ̇^d``, ``θ̈^d`` analytic from ``e``, ``ė`` and the commanded acceleration).
+  Degenerate cases: ``θ^d`` is undefined at ``e_i = 0``: the steering terms are blended by
   ``w = ‖e‖²/(‖e‖² + δ²)`` (``δ = hold_radius``) into pure yaw damping ``−k_v ω``, i.e. the heading is
   held near zero error. ``θ^d`` flips by π when the target is passed: with ``reverse=True`` (default)
   the robot faces the target with its back and drives backwards whenever the target lies behind it
   (switching with a hysteresis of ``reverse_hysteresis`` rad so that it does not chatter at 90°).
-* ``offaxle``: assign the acceleration ``f_i/m`` to the point ``p = q + L h`` ahead of the axle,
-  which is exactly possible through ``(v̇, ω̇)``: ``v̇ = a·h + L ω²``, ``ω̇ = (a·n − v ω)/L``. The
-  errors stay those of the axle centre ``q``.
+* ``heading_velocity``: the same force along the heading, but steering toward the velocity at which
+  the law's sliding variable vanishes, ``c_i⁻¹ u_i`` (the direction the coupled law wants to move in,
+  not the direction of the robot's own target); blended into yaw damping when that velocity is below
+  ``velocity_hold``; no feed-forward.
+* ``offaxle``: the law acts on the point ``p = q + L h`` ahead of the axle (own errors ``e − L h``,
+  ``ė − L ω n``), whose acceleration is exactly assignable: ``v̇ = a·h + L ω²``, ``ω̇ = (a·n − v ω)/L``
+  with ``a = f/m``. The synchronisation errors are those the environment observes, at the axle
+  (robot i does not observe its neighbours' headings, which ε at ``p`` would need). Cost: a converged
+  ``p`` leaves ``q`` a distance ``L`` behind its target.
 
 Wheel torques follow from ``(v̇, ω̇)`` with the nominal parameters including the wheel inertia
 (``τ_R = (r/2)(m_eff v̇ + I_eff ω̇ / b)``, ``τ_L = (r/2)(m_eff v̇ − I_eff ω̇ / b)``).
@@ -38,25 +45,57 @@ import math
 import numpy as np
 
 from sync_formation_env.config import EnvConfig
-from sync_formation_env.observation import OBS_INDEX, from_body
+from sync_formation_env.observation import OBS_INDEX
 
 from .gains import SyncGains
 from .policy import action_bounds, check_obs, reset_ids
 
-__all__ = ["SynchronousController", "REALISATIONS"]
+__all__ = ["SynchronousController", "REALISATIONS", "WorldObs", "world_obs"]
 
-REALISATIONS = ("heading", "heading_force", "offaxle")
+REALISATIONS = ("heading", "heading_velocity", "offaxle")
 
 _I = OBS_INDEX
+_BODY_PAIRS = ("e_fwd", "e_dot_fwd", "qd_dot_fwd", "qd_ddot_fwd")  # consecutive (fwd, lat) pairs
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def _pair(obs: np.ndarray, name: str) -> np.ndarray:
-    k = _I[name]
-    return obs[..., k : k + 2]
+class WorldObs:
+    """One robot-batch of observations with the body-frame vectors rotated into the world frame.
+
+    Attributes are arrays of shape ``(B, N, 2)`` (vectors) or ``(B, N)`` (scalars): ``e``, ``e_dot``,
+    ``qd_dot``, ``qd_ddot``, ``q_dot`` (= v h), ``c``, ``c_dot``, ``c_ddot``, ``sync``, ``sync_prev``,
+    ``sync_dot``, ``sync_prev_dot``; ``cos``, ``sin``, ``theta``, ``v``, ``omega``.
+    """
+
+    def __init__(self, obs: np.ndarray) -> None:
+        self.cos = obs[..., _I["cos_theta"]]
+        self.sin = obs[..., _I["sin_theta"]]
+        self.theta = np.arctan2(self.sin, self.cos)
+        self.v = obs[..., _I["v"]]
+        self.omega = obs[..., _I["omega"]]
+        idx = np.array([_I[n] for n in _BODY_PAIRS])
+        fwd, lat = obs[..., idx], obs[..., idx + 1]  # (B, N, 4) each
+        c, s = self.cos[..., None], self.sin[..., None]
+        wx, wy = c * fwd - s * lat, s * fwd + c * lat
+        world = np.stack([wx, wy], axis=-1)  # (B, N, 4, 2)
+        self.e, self.e_dot, self.qd_dot, self.qd_ddot = (world[..., k, :] for k in range(4))
+        self.q_dot = np.stack([self.v * self.cos, self.v * self.sin], axis=-1)
+
+        def pair(name: str) -> np.ndarray:
+            k = _I[name]
+            return obs[..., k : k + 2]
+
+        self.c, self.c_dot, self.c_ddot = pair("c_x"), pair("c_dot_x"), pair("c_ddot_x")
+        self.sync, self.sync_prev = pair("sync_x"), pair("sync_prev_x")
+        self.sync_dot, self.sync_prev_dot = pair("sync_dot_x"), pair("sync_prev_dot_x")
+
+
+def world_obs(obs: np.ndarray) -> WorldObs:
+    """:class:`WorldObs` of a float64 observation batch ``(B, N, OBS_DIM)``."""
+    return WorldObs(obs)
 
 
 class SynchronousController:
@@ -64,11 +103,12 @@ class SynchronousController:
 
     :param config: the environment settings: the *nominal* robot parameters ``config.robot``, the
         control step ``config.control_dt`` (the integrator's step), the torque limit and action units.
-    :param gains: controller gains (:class:`SyncGains`).
-    :param realisation: ``"heading"`` (the paper's) or ``"offaxle"`` (see the module docstring).
-    :param reverse: heading realisation: drive backwards to a target behind the robot.
-    :param hold_radius: ``δ`` [m], heading realisation: below this error the heading is held.
-    :param reverse_hysteresis: [rad] hysteresis of the forward/reverse switch around ±90°.
+    :param gains: controller gains (:class:`SyncGains`; default: the paper's values).
+    :param realisation: one of :data:`REALISATIONS` (see the module docstring).
+    :param reverse: heading realisations: drive backwards to a target (direction) behind the robot.
+    :param hold_radius: ``δ`` [m], ``heading``: below about this error the heading is held (> 0).
+    :param velocity_hold: [m/s], ``heading_velocity``: below about this speed the heading is held (> 0).
+    :param reverse_hysteresis: [rad] hysteresis of the forward/reverse switch around ±90°, in [0, π/2).
     :param offaxle_distance: ``L`` [m] of the off-axle point (> 0).
     :param anti_windup: freeze the integral of a robot while its command saturates.
     """
@@ -80,15 +120,22 @@ class SynchronousController:
         realisation: str = "heading",
         reverse: bool = True,
         hold_radius: float = 0.02,
+        velocity_hold: float = 0.05,
         reverse_hysteresis: float = 0.2,
         offaxle_distance: float = 0.3,
         anti_windup: bool = True,
     ) -> None:
         if realisation not in REALISATIONS:
             raise ValueError(f"realisation must be one of {REALISATIONS}, got {realisation!r}")
-        for name, val, lo in (("hold_radius", hold_radius, 0.0), ("offaxle_distance", offaxle_distance, 0.0)):
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > lo):
-                raise ValueError(f"{name} must be a finite number > {lo} m, got {val!r}")
+        if gains is not None and not isinstance(gains, SyncGains):
+            raise ValueError(f"gains must be a SyncGains, got {type(gains).__name__}")
+        for name, val, unit in (
+            ("hold_radius", hold_radius, "m"),
+            ("velocity_hold", velocity_hold, "m/s"),
+            ("offaxle_distance", offaxle_distance, "m"),
+        ):
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+                raise ValueError(f"{name} must be a finite number > 0 {unit}, got {val!r}")
         if not (isinstance(reverse_hysteresis, (int, float)) and 0 <= reverse_hysteresis < math.pi / 2):
             raise ValueError(f"reverse_hysteresis must be in [0, pi/2) rad, got {reverse_hysteresis!r}")
         self.config = config
@@ -96,27 +143,27 @@ class SynchronousController:
         self.realisation = realisation
         self.reverse = bool(reverse)
         self.hold_radius = float(hold_radius)
+        self.velocity_hold = float(velocity_hold)
         self.reverse_hysteresis = float(reverse_hysteresis)
         self.offaxle_distance = float(offaxle_distance)
         self.anti_windup = bool(anti_windup)
-        self.force_hold = 0.05
         self.n_robots = config.n_robots
         self.dt = config.control_dt
         p = config.robot.broadcast(1, config.n_robots)
-        self._m, self._inertia = p.m[0], p.inertia[0]  # (N,)
+        self._m = p.m[0][None, :, None]  # (1, N, 1) nominal mass [kg]
         self._m_eff, self._i_eff, self._b, self._r = p.mass_eff[0], p.inertia_eff[0], p.b[0], p.r[0]
         self._low, self._high, self._unit = action_bounds(config)
         self._beta = np.asarray(self.gains.beta)
         self._lam = np.asarray(self.gains.lam)
         self._k_r = np.asarray(self.gains.k_r)
         self._k_sync = np.asarray(self.gains.k_sync)
-        self.integral = np.zeros((0, self.n_robots, 2))
-        self.backwards = np.zeros((0, self.n_robots), dtype=bool)
-        self.saturated = np.zeros((0, self.n_robots), dtype=bool)
+        self.integral = np.zeros((0, self.n_robots, 2))  #: ∫ Δε dt, (B, N, 2) [m·s]
+        self.backwards = np.zeros((0, self.n_robots), dtype=bool)  #: driving in reverse, (B, N)
+        self.saturated = np.zeros((0, self.n_robots), dtype=bool)  #: last command was cut, (B, N)
 
     # ------------------------------------------------------------------------------------------
     def reset(self, batch_size: int, env_ids: np.ndarray | None = None) -> None:
-        """Zero the integral (and the reverse flag) of ``env_ids``; a new ``batch_size`` resets all."""
+        """Zero the integral and the flags of ``env_ids`` (all if ``None``); a new ``batch_size`` resets all."""
         ids = reset_ids(batch_size, env_ids)
         if self.integral.shape[0] != batch_size:
             self.integral = np.zeros((batch_size, self.n_robots, 2))
@@ -128,86 +175,61 @@ class SynchronousController:
         self.saturated[ids] = False
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Actions ``(B, N, 2)`` float32 for observations ``(B, N, OBS_DIM)``; advances the integral by one step."""
+        """Actions ``(B, N, 2)`` float32 for observations ``(B, N, OBS_DIM)``; advances the integral one step.
+
+        A batch size other than the current one re-sizes (and clears) the state.
+        """
         x = check_obs(obs, self.n_robots)
         if self.integral.shape[0] != x.shape[0]:
             self.reset(x.shape[0])
-        torque, delta_sync = self.torques(x)
-        limit = self.config.torque_limit
-        torque, cut = self._limit(torque, limit)
+        torque, d_sync = self.torques(x)
+        torque, cut = self._limit(torque, self.config.torque_limit)
         self.saturated = cut
-        grow = ~cut[..., None] if self.anti_windup else True
-        self.integral = self.integral + np.where(grow, self.dt * delta_sync, 0.0)
+        step = self.dt * d_sync
+        if self.anti_windup:
+            step = np.where(cut[..., None], 0.0, step)
+        self.integral = self.integral + step
         return np.clip(torque / self._unit, self._low, self._high).astype(np.float32)
 
     # ------------------------------------------------------------------------------------------
-    def desired_force(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The law's world-frame force ``f_i`` [N] and ``Δε_i`` [m], shapes ``(B, N, 2)``.
+    def law(self, w: WorldObs, e: np.ndarray, e_dot: np.ndarray, q_dot: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The law of SPEC §4 with the current integral (not changed here).
 
-        :param obs: float64 observations ``(B, N, OBS_DIM)``.
+        :param w: the observation in the world frame (coupling terms, feed-forward, ε's).
+        :param e: own position error ``(B, N, 2)`` [m] (the axle's, or the off-axle point's).
+        :param e_dot: its rate [m/s].
+        :param q_dot: the velocity of the controlled point [m/s].
+        :returns: ``(f, Δε, velocity_ref)``: the force [N], ``ε_i − ε_{i−1}`` [m] and ``c⁻¹ u`` [m/s].
         """
-        cos_t, sin_t = obs[..., _I["cos_theta"]], obs[..., _I["sin_theta"]]
-        e = from_body(_pair(obs, "e_fwd"), cos_t, sin_t)
-        e_dot = from_body(_pair(obs, "e_dot_fwd"), cos_t, sin_t)
-        qd_dot = from_body(_pair(obs, "qd_dot_fwd"), cos_t, sin_t)
-        qd_ddot = from_body(_pair(obs, "qd_ddot_fwd"), cos_t, sin_t)
-        v = obs[..., _I["v"]]
-        q_dot = np.stack([v * cos_t, v * sin_t], axis=-1)
-        if self.realisation == "offaxle":  # the law acts on p = q + L h: e_p = e − L h, ė_p = ė − L ω n
-            lw = self.offaxle_distance * obs[..., _I["omega"]]
-            h = np.stack([cos_t, sin_t], axis=-1)
-            n_lw = np.stack([-sin_t * lw, cos_t * lw], axis=-1)
-            e = e - self.offaxle_distance * h
-            e_dot = e_dot - n_lw
-            q_dot = q_dot + n_lw
-        c, c_dot, c_ddot = _pair(obs, "c_x"), _pair(obs, "c_dot_x"), _pair(obs, "c_ddot_x")
-        return self.desired_force_world(
-            e, e_dot, q_dot, qd_dot, qd_ddot, c, c_dot, c_ddot,
-            _pair(obs, "sync_x"), _pair(obs, "sync_prev_x"), _pair(obs, "sync_dot_x"), _pair(obs, "sync_prev_dot_x"),
-        )  # fmt: skip
-
-    def desired_force_world(
-        self,
-        e: np.ndarray,
-        e_dot: np.ndarray,
-        q_dot: np.ndarray,
-        qd_dot: np.ndarray,
-        qd_ddot: np.ndarray,
-        c: np.ndarray,
-        c_dot: np.ndarray,
-        c_ddot: np.ndarray,
-        sync: np.ndarray,
-        sync_prev: np.ndarray,
-        sync_dot: np.ndarray,
-        sync_prev_dot: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The law of SPEC §4 from world-frame arrays ``(B, N, 2)``: returns ``(f_i [N], Δε_i [m])``.
-
-        Uses the controller's current integral; does not change it.
-        """
-        d_sync = sync - sync_prev
-        d_sync_dot = sync_dot - sync_prev_dot
+        d_sync = w.sync - w.sync_prev
+        d_sync_dot = w.sync_dot - w.sync_prev_dot
         beta, lam = self._beta, self._lam
+        c, c_dot = w.c, w.c_dot
         big_e = c * e + beta * self.integral
         big_e_dot = c_dot * e + c * e_dot + beta * d_sync
-        u = c * qd_dot + c_dot * e + beta * d_sync + lam * big_e
+        u = c * w.qd_dot + c_dot * e + beta * d_sync + lam * big_e
         r = u - c * q_dot
-        u_dot = c_dot * qd_dot + c * qd_ddot + c_ddot * e + c_dot * e_dot + beta * d_sync_dot + lam * big_e_dot
-        m = self._m[None, :, None]
-        f = (m * (u_dot - c_dot * q_dot) + self._k_r * r + self._k_sync * d_sync) / c
+        u_dot = c_dot * w.qd_dot + c * w.qd_ddot + w.c_ddot * e + c_dot * e_dot + beta * d_sync_dot + lam * big_e_dot
+        f = (self._m * (u_dot - c_dot * q_dot) + self._k_r * r + self._k_sync * d_sync) / c
+        return f, d_sync, u / c
+
+    def desired_force(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The law's world-frame force ``f_i`` [N] and ``Δε_i`` [m], ``(B, N, 2)``, from float64 observations."""
+        w = WorldObs(obs)
+        f, d_sync, _ = self.law(w, w.e, w.e_dot, w.q_dot)
         return f, d_sync
 
     def torques(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Unsaturated wheel torques ``(B, N, 2)`` [N·m] and ``Δε`` ``(B, N, 2)``.
+        """Unsaturated wheel torques ``(B, N, 2)`` [N·m] and ``Δε`` ``(B, N, 2)`` from float64 observations.
 
-        Updates only the forward/reverse flag of the heading realisations, not the integral.
+        Updates the forward/reverse flag of the heading realisations, not the integral.
         """
-        f, d_sync = self.desired_force(obs)
-        a = f / self._m[None, :, None]  # desired acceleration [m/s²]
+        w = WorldObs(obs)
         if self.realisation == "offaxle":
-            v_dot, w_dot = self._offaxle(obs, a)
+            v_dot, w_dot, d_sync = self._offaxle(w)
         else:
-            v_dot, w_dot = self._heading(obs, a)
+            f, d_sync, vel = self.law(w, w.e, w.e_dot, w.q_dot)
+            v_dot, w_dot = self._heading(w, f / self._m, vel)
         common = 0.5 * self._r * self._m_eff * v_dot
         diff = 0.5 * self._r * self._i_eff * w_dot / self._b
         return np.stack([common + diff, common - diff], axis=-1), d_sync
@@ -218,47 +240,42 @@ class SynchronousController:
         if not self.reverse:
             return bearing
         off = np.abs(_wrap(bearing - theta))
-        half = 0.5 * np.pi
-        h = self.reverse_hysteresis
+        half, h = 0.5 * np.pi, self.reverse_hysteresis
         self.backwards = np.where(self.backwards, off > half - h, off > half + h)
         return np.where(self.backwards, bearing + np.pi, bearing)
 
-    def _heading(self, obs: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        cos_t, sin_t = obs[..., _I["cos_theta"]], obs[..., _I["sin_theta"]]
-        v, omega = obs[..., _I["v"]], obs[..., _I["omega"]]
+    def _heading(self, w: WorldObs, a: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         g = self.gains
-        v_dot = a[..., 0] * cos_t + a[..., 1] * sin_t  # F / m along the heading
-        theta = np.arctan2(sin_t, cos_t)
-        if self.realisation == "heading_force":  # face the demanded force; no feed-forward
-            a2 = np.sum(a * a, axis=-1)
-            w = a2 / (a2 + self.force_hold**2)
-            theta_d = self._facing(np.arctan2(a[..., 1], a[..., 0]), theta)
-            return v_dot, w * g.k_p * _wrap(theta_d - theta) - g.k_v * omega
-        e = from_body(_pair(obs, "e_fwd"), cos_t, sin_t)
-        e_dot = from_body(_pair(obs, "e_dot_fwd"), cos_t, sin_t)
-        qd_ddot = from_body(_pair(obs, "qd_ddot_fwd"), cos_t, sin_t)
-        theta_d = self._facing(np.arctan2(e[..., 1], e[..., 0]), theta)
-        e2 = np.sum(e * e, axis=-1)
+        v_dot = a[..., 0] * w.cos + a[..., 1] * w.sin  # F / m along the heading
+        if self.realisation == "heading_velocity":
+            s2 = np.sum(vel * vel, axis=-1)
+            blend = s2 / (s2 + self.velocity_hold**2)
+            theta_d = self._facing(np.arctan2(vel[..., 1], vel[..., 0]), w.theta)
+            return v_dot, blend * g.k_p * _wrap(theta_d - w.theta) - g.k_v * w.omega
+        e, e_dot = w.e, w.e_dot
+        theta_d = self._facing(np.arctan2(e[..., 1], e[..., 0]), w.theta)
+        e2 = e[..., 0] ** 2 + e[..., 1] ** 2
         safe = np.maximum(e2, 1e-12)
-        cross = e[..., 0] * e_dot[..., 1] - e[..., 1] * e_dot[..., 0]
-        theta_d_dot = cross / safe
+        theta_d_dot = (e[..., 0] * e_dot[..., 1] - e[..., 1] * e_dot[..., 0]) / safe
         # ë = q̈^d − q̈ with the robot's acceleration as commanded now: q̈ = v̇ h + v ω n
-        vw = v * omega
-        e_ddot_x = qd_ddot[..., 0] - (v_dot * cos_t - vw * sin_t)
-        e_ddot_y = qd_ddot[..., 1] - (v_dot * sin_t + vw * cos_t)
-        cross_dd = e[..., 0] * e_ddot_y - e[..., 1] * e_ddot_x
-        theta_d_ddot = (cross_dd - 2.0 * theta_d_dot * np.sum(e * e_dot, axis=-1)) / safe
-        w = e2 / (e2 + self.hold_radius**2)
-        w_dot = w * (theta_d_ddot + g.k_v * theta_d_dot + g.k_p * _wrap(theta_d - theta)) - g.k_v * omega
-        return v_dot, w_dot
+        vw = w.v * w.omega
+        e_ddot_x = w.qd_ddot[..., 0] - (v_dot * w.cos - vw * w.sin)
+        e_ddot_y = w.qd_ddot[..., 1] - (v_dot * w.sin + vw * w.cos)
+        e_e_dot = e[..., 0] * e_dot[..., 0] + e[..., 1] * e_dot[..., 1]
+        theta_d_ddot = (e[..., 0] * e_ddot_y - e[..., 1] * e_ddot_x - 2.0 * theta_d_dot * e_e_dot) / safe
+        blend = e2 / (e2 + self.hold_radius**2)
+        steer = theta_d_ddot + g.k_v * theta_d_dot + g.k_p * _wrap(theta_d - w.theta)
+        return v_dot, blend * steer - g.k_v * w.omega
 
-    def _offaxle(self, obs: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        cos_t, sin_t = obs[..., _I["cos_theta"]], obs[..., _I["sin_theta"]]
-        v, omega = obs[..., _I["v"]], obs[..., _I["omega"]]
+    def _offaxle(self, w: WorldObs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         L = self.offaxle_distance
-        a_fwd = a[..., 0] * cos_t + a[..., 1] * sin_t
-        a_lat = -a[..., 0] * sin_t + a[..., 1] * cos_t
-        return a_fwd + L * omega**2, (a_lat - v * omega) / L
+        h = np.stack([w.cos, w.sin], axis=-1)
+        n_lw = np.stack([-w.sin, w.cos], axis=-1) * (L * w.omega)[..., None]  # L ω n
+        f, d_sync, _ = self.law(w, w.e - L * h, w.e_dot - n_lw, w.q_dot + n_lw)
+        a = f / self._m
+        a_fwd = a[..., 0] * w.cos + a[..., 1] * w.sin
+        a_lat = -a[..., 0] * w.sin + a[..., 1] * w.cos
+        return a_fwd + L * w.omega**2, (a_lat - w.v * w.omega) / L, d_sync
 
     @staticmethod
     def _limit(torque: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:
