@@ -119,7 +119,7 @@ def evaluate(
         if video:
             from .figures import save_video
 
-            save_video(cfg, load_policy(pname, cfg), seeds[0], out / f"episode_{suffix}.gif")
+            save_video(cfg, load_policy(pname, cfg), seeds[0], out / f"episode_{suffix}.gif", max_steps=max_steps)
     _write(out, rows, summary)
     return summary
 

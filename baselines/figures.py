@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sync_formation_env.config import EnvConfig
 from sync_formation_env.formation import shape_curve
 from sync_formation_env.rendering import ROBOT_COLOURS
 
@@ -89,9 +90,20 @@ def plot_errors(trace: Trace, path: str | Path, episode: int = 0, title: str = "
     plt.close(fig)
 
 
-def save_video(config, policy: Policy, seed: int, path: str | Path, fps: int = 20, size: int = 320) -> int:
+def save_video(
+    config: EnvConfig,
+    policy: Policy,
+    seed: int,
+    path: str | Path,
+    fps: int = 20,
+    size: int = 320,
+    max_steps: int | None = None,
+) -> int:
     """Run one episode in the PettingZoo environment with ``render_mode="rgb_array"`` and save a GIF.
 
+    :param config: environment settings; :param policy: the policy (reset to one environment);
+    :param seed: the episode's seed; :param fps: frames per second of the GIF (frames are taken every
+    ``1/(fps·control_dt)`` steps); :param size: frame side [px]; :param max_steps: optional step cap.
     :returns: the number of frames written.
     """
     from PIL import Image
@@ -104,12 +116,12 @@ def save_video(config, policy: Policy, seed: int, path: str | Path, fps: int = 2
     every = max(1, round(1.0 / (fps * config.control_dt)))
     frames = [env.render()]
     k = 0
-    while env.agents:
+    while env.agents and (max_steps is None or k < max_steps):
         batch = np.stack([obs[a] for a in env.possible_agents])[None]
         act = policy(batch)[0]
         obs, _, _, _, _ = env.step({a: act[i] for i, a in enumerate(env.possible_agents)})
         k += 1
-        if k % every == 0 or not env.agents:
+        if k % every == 0 or not env.agents or k == max_steps:
             frames.append(env.render())
     env.close()
     images = [Image.fromarray(f) for f in frames]

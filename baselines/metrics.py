@@ -6,7 +6,7 @@ For each episode (one seed), over its valid instants ``t`` (until it ended) and 
 |---|---|---|
 | ``rms_position_error`` | ``sqrt(mean_{t,i} ‖e_i(t)‖²)`` | m |
 | ``peak_position_error`` | ``max_{t,i} ‖e_i(t)‖`` | m |
-| ``final_position_error`` | mean over the last second of ``max_i ‖e_i(t)‖`` | m |
+| ``final_position_error`` | mean over the last second (instants in ``(t_end − 1 s, t_end]``) of ``max_i ‖e_i(t)‖`` | m |
 | ``rms_sync_error`` | ``sqrt(mean_{t,i} ‖ε_i(t)‖²)`` | m |
 | ``peak_sync_error`` | ``max_{t,i} ‖ε_i(t)‖`` | m |
 | ``final_sync_error`` | mean over the last second of ``max_i ‖ε_i(t)‖`` | m |

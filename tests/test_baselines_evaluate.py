@@ -1,0 +1,107 @@
+"""The evaluation script and the metrics: a subprocess smoke run, summary keys, metric definitions."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from baselines.evaluate import parse_seeds
+from baselines.metrics import METRIC_NAMES, episode_metrics, summarise
+from baselines.rollout import Trace
+from sync_formation_env import make_config, scenario_names
+
+ROOT = Path(__file__).resolve().parents[1]
+REQUIRED = ("policy", "scenario", "rms_position_error", "peak_position_error", "final_position_error",
+            "rms_sync_error", "peak_sync_error", "final_sync_error")  # fmt: skip
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "baselines.evaluate", *args], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+
+
+def test_cli_smoke_run_writes_every_output(tmp_path):
+    out = tmp_path / "eval"
+    proc = _run("--policy", "synchronous", "zero", "--scenario", "all", "--seeds", "2", "--steps", "30",
+                "--out", str(out), "--no-progress", "--video")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary) == 2 * len(scenario_names())
+    assert {(r["policy"], r["scenario"]) for r in summary} == {
+        (p, s) for p in ("synchronous", "zero") for s in scenario_names()
+    }
+    for row in summary:
+        for key in REQUIRED:
+            assert key in row
+        assert row["seeds"] == 2
+    episodes = json.loads((out / "episodes.json").read_text())
+    assert len(episodes) == 2 * 2 * len(scenario_names())
+    assert (out / "episodes.csv").read_text().count("\n") == len(episodes) + 1
+    assert "| synchronous | paper |" in (out / "summary.md").read_text()
+    for s in scenario_names():
+        for p in ("synchronous", "zero"):
+            assert (out / f"fig2_trajectories_{s}_{p}.png").stat().st_size > 1000
+            assert (out / f"fig3_errors_{s}_{p}.png").stat().st_size > 1000
+            assert (out / f"episode_{s}_{p}.gif").stat().st_size > 1000
+
+
+def test_cli_rejects_unknown_policy_scenario_and_seeds(tmp_path):
+    for args, msg in (
+        (("--policy", "nope"), "unknown policy 'nope'"),
+        (("--policy", "model.zip"), "no loader for model files"),
+        (("--scenario", "mars"), "unknown scenario"),
+        (("--seeds", "0"), "--seeds"),
+    ):
+        proc = _run(*args, "--steps", "2", "--out", str(tmp_path / "x"), "--no-progress", "--no-figures")
+        assert proc.returncode == 2 and msg in proc.stderr, (args, proc.stderr)
+
+
+def test_parse_seeds():
+    assert parse_seeds("3") == [0, 1, 2]
+    assert parse_seeds("5,9") == [5, 9]
+    assert parse_seeds("10-12") == [10, 11, 12]
+    with pytest.raises(ValueError, match="--seeds"):
+        parse_seeds("x")
+
+
+def _trace(e_norm: np.ndarray, dt: float = 0.5) -> Trace:
+    """A hand-made trace of one episode: N robots with errors along x of the given norms (T, N) [m]."""
+    T, N = e_norm.shape
+    e = np.zeros((T, 1, N, 2))
+    e[..., 0] = e_norm[:, None, :]
+    z = np.zeros_like(e)
+    torque = np.full((T, 1, N, 2), 50.0)
+    torque[0] = 0.0
+    torque[1:, :, :, 1] = 10.0
+    return Trace(
+        time=np.arange(T) * dt, position=z, desired=e, position_error=e, sync_error=2 * e, torque=torque,
+        reward=np.ones((T, 1, N)), valid=np.ones((T, 1), bool), terminated=np.zeros(1, bool),
+        reason=np.zeros(1, np.int64), config=make_config("paper", horizon=2.0), seeds=np.array([0]),
+    )  # fmt: skip
+
+
+def test_metrics_match_their_definitions():
+    e = np.array([[0.0, 0.0, 0, 0], [0.4, 0.2, 0, 0], [0.1, 0.0, 0, 0], [0.02, 0.01, 0, 0], [0.01, 0.0, 0, 0]])
+    m = episode_metrics(_trace(e))[0]
+    assert set(m) == set(METRIC_NAMES)
+    assert m["rms_position_error"] == pytest.approx(math.sqrt(np.mean(e**2)))
+    assert m["peak_position_error"] == pytest.approx(0.4)
+    assert m["final_position_error"] == pytest.approx((0.02 + 0.01) / 2)  # t in (1.0, 2.0] s
+    assert m["peak_sync_error"] == pytest.approx(0.8)
+    assert m["settling_time"] == pytest.approx(1.5)  # below 5 cm from t = 1.5 s on
+    assert m["saturated_fraction"] == pytest.approx(0.5)
+    assert m["control_effort"] == pytest.approx(math.sqrt((50**2 + 10**2) / 2))
+    assert m["return"] == pytest.approx(4.0)
+    never = episode_metrics(_trace(np.full((5, 4), 0.3)))[0]
+    assert math.isnan(never["settling_time"])
+    s = summarise([m, never])
+    assert s["settling_time"]["n"] == 1 and s["peak_position_error"]["n"] == 2
+    assert s["peak_position_error"]["mean"] == pytest.approx(0.35)
+    assert s["peak_position_error"]["ci95"] == pytest.approx(1.96 * np.std([0.4, 0.3], ddof=1) / math.sqrt(2))
