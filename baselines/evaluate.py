@@ -66,6 +66,8 @@ def _torque(text: str) -> float:
 
 
 def _fmt(x: float) -> str:
+    if math.isinf(x):
+        return "∞" if x > 0 else "-∞"
     if not math.isfinite(x):
         return "–"
     return f"{x:.3g}" if abs(x) < 1e4 else f"{x:.2e}"
@@ -145,16 +147,20 @@ def _write(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]])
         cells = [r["policy"], r["scenario"], _fmt(r["torque_limit"])]
         for k, _ in _TABLE_METRICS:
             m, ci = r[k], r[f"{k}_ci95"]
-            cells.append(_fmt(m) if not (math.isfinite(ci) and ci > 0) else f"{_fmt(m)} ± {_fmt(ci)}")
+            shown = math.isfinite(ci) and ci > 1e-9 * abs(m) + 1e-15  # not round-off between identical runs
+            cells.append(f"{_fmt(m)} ± {_fmt(ci)}" if shown else _fmt(m))
         lines.append("| " + " | ".join(cells) + " |")
     n = summary[0]["seeds"] if summary else 0
-    note = f"\nMean ± 95% half-width over {n} seeds (metrics: baselines/metrics.py).\n"
+    note = (
+        f"\nMean ± 95% half-width over {n} seeds (no ± where all seeds agree; metrics: baselines/metrics.py; "
+        "ε in the shape's scaled coordinates; settle '–': never within 5 cm).\n"
+    )
     (out / "summary.md").write_text("\n".join(lines) + "\n" + note)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="sync-formation-evaluate", description=__doc__.split("\n\n")[0])
-    p.add_argument("--policy", nargs="+", default=["synchronous"],
+    p.add_argument("--policy", nargs="+", default=["synchronous", "uncoupled"],
                    help=f"policy names or model files; names: {', '.join(POLICY_NAMES)}")  # fmt: skip
     p.add_argument(
         "--scenario", nargs="+", default=["paper"], help=f"scenario names or 'all' ({', '.join(scenario_names())})"
