@@ -201,3 +201,36 @@ def test_engine_seeding_equals_the_pettingzoo_reset_stream():
             obs, _, _, _, infos = env.step({a: act[i] for i, a in enumerate(env.possible_agents)})
             pos.append(np.stack([infos[a]["pose"][:2] for a in env.possible_agents]))
         np.testing.assert_allclose(np.stack(pos), trace.position[:, j], atol=1e-12)
+
+
+def _point_mass_peak_sync(gains: SyncGains) -> float:
+    """The law on holonomic point masses (``m q̈ = f``, exact ZOH), observed through the env's own
+    observation builder, on the asymmetric preset; returns the peak ‖ε‖ over 6 s."""
+    cfg = make_config("asymmetric")
+    pol = SynchronousController(cfg, gains)
+    pol.reset(1)
+    phi = cfg.formation.resolve_phi(cfg.n_robots)
+    q = evaluate_formation(cfg.formation, phi, np.zeros(1)).q.copy()
+    qd = np.zeros_like(q)
+    peak = 0.0
+    for k in range(1200):
+        t = np.array([k * cfg.dt])
+        state = np.zeros((1, cfg.n_robots, 5))
+        state[..., :2] = q
+        state[..., 2] = np.arctan2(qd[..., 1], qd[..., 0])  # heading along the velocity: q̇ = v h
+        state[..., 3] = np.hypot(qd[..., 0], qd[..., 1])
+        obs = _observe(cfg, state, t).astype(np.float64)
+        f, d_sync = pol.desired_force(obs)
+        pol.integral += cfg.dt * d_sync
+        a = f / pol._m
+        q, qd = q + cfg.dt * qd + 0.5 * cfg.dt**2 * a, qd + cfg.dt * a
+        targets = evaluate_formation(cfg.formation, phi, t)
+        peak = max(peak, float(np.linalg.norm(compute_errors(state, targets).sync, axis=-1).max()))
+    return peak
+
+
+def test_the_law_synchronises_a_holonomic_team():
+    """The coupling itself pays on the asymmetric formation when the force can be applied in full."""
+    coupled = _point_mass_peak_sync(GAIN_PRESETS["default"])
+    alone = _point_mass_peak_sync(GAIN_PRESETS["default"].uncoupled())
+    assert coupled < alone / 3.0
