@@ -22,6 +22,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from sync_formation_env.scenarios import make_config, scenario_names
 
 from . import POLICY_NAMES, load_policy
@@ -96,7 +98,9 @@ def evaluate(
         if tl is not None:
             over = {"torque_limit": tl} if math.isfinite(tl) else {"torque_limit": tl, "action_mode": "physical"}
         cfg = make_config(sc, **over)
-        policy = load_policy(pname, cfg)
+        # the random policy draws from a generator seeded by the evaluation's seeds (reproducible runs)
+        extra = {"rng": np.random.default_rng(seeds)} if pname == "random" else {}
+        policy = load_policy(pname, cfg, **extra)
         trace = run_episodes(cfg, policy, seeds, max_steps=max_steps)
         eps = episode_metrics(trace)
         tag = {"policy": pname, "scenario": sc, "torque_limit": cfg.torque_limit}
