@@ -97,7 +97,9 @@ def run_episodes(
 
         bar = tqdm(total=steps, desc="steps", unit="step", leave=False)
     for _ in range(steps):
-        action = policy(res.obs)
+        with np.errstate(over="ignore", invalid="ignore"):  # ended environments may hold huge clamped values
+            action = policy(res.obs)
+        action = np.where(alive[:, None, None], action, 0.0)  # ended environments only idle until all end
         res = engine.step(action)
         record(res, res.torque.copy(), res.reward.copy())
         ended_now = alive & res.terminated
