@@ -8,9 +8,14 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from .actuators import ActuatorSpec
+from .disturbances import Disturbance, check_disturbances
 from .dynamics import INTEGRATORS
 from .formation import FormationSpec
 from .params import RobotParams
+from .randomization import DomainRandomization
+from .sensing import SensingSpec
+from .slip import check_friction
 
 __all__ = ["EnvConfig", "RewardWeights", "ACTION_MODES"]
 
@@ -69,6 +74,12 @@ class EnvConfig:
     :param initial_heading: heading of every robot at reset [rad]. Paper: 0.
     :param init_position_noise: std of Gaussian noise added to the initial positions at reset [m] (0: off).
     :param init_heading_noise: std of Gaussian noise added to the initial headings at reset [rad] (0: off).
+    :param randomization: per-robot parameter factors drawn at reset (:class:`DomainRandomization`; off).
+    :param actuators: motor lag and control delay (:class:`ActuatorSpec`; off).
+    :param sensing: measurement noise and neighbour-message delay/drops (:class:`SensingSpec`; off).
+    :param disturbances: external pushes (a tuple of :class:`Disturbance`; empty).
+    :param friction_coefficient: ``μ`` of the lateral friction limit ``|λ1| <= μ m g`` (> 0), or
+        ``None`` (default): the robot never slips. See :mod:`sync_formation_env.slip`.
     """
 
     n_robots: int = 4
@@ -85,6 +96,11 @@ class EnvConfig:
     initial_heading: float = 0.0
     init_position_noise: float = 0.0
     init_heading_noise: float = 0.0
+    randomization: DomainRandomization = field(default_factory=DomainRandomization)
+    actuators: ActuatorSpec = field(default_factory=ActuatorSpec)
+    sensing: SensingSpec = field(default_factory=SensingSpec)
+    disturbances: tuple[Disturbance, ...] = ()
+    friction_coefficient: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, int) or self.n_robots < 3:
@@ -121,6 +137,20 @@ class EnvConfig:
             raise ValueError(f"initial_heading must be a finite angle in rad, got {self.initial_heading!r}")
         _check_nonneg("init_position_noise", self.init_position_noise)
         _check_nonneg("init_heading_noise", self.init_heading_noise)
+        self._check_robustness()
+
+    def _check_robustness(self) -> None:
+        for name, kind in (
+            ("randomization", DomainRandomization),
+            ("actuators", ActuatorSpec),
+            ("sensing", SensingSpec),
+        ):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
+        if isinstance(self.disturbances, Disturbance) or not isinstance(self.disturbances, (tuple, list)):
+            raise ValueError(f"disturbances must be a tuple of Disturbance, got {self.disturbances!r}")
+        object.__setattr__(self, "disturbances", check_disturbances(self.disturbances, self.n_robots))
+        check_friction(self.friction_coefficient)
 
     # --- derived -------------------------------------------------------------------------------
     @property

@@ -2,7 +2,12 @@
 and rewards, for ``B`` environments of ``N`` robots at once (batch axis first).
 
 The PettingZoo environment is ``B = 1``; vectorised training and evaluation use larger ``B``.
-Every random draw comes from the ``numpy.random.Generator`` of the environment being reset.
+Every random draw comes from the ``numpy.random.Generator`` of the environment concerned: the one
+passed to ``reset`` is kept and also feeds the draws made while stepping (measurement noise, message
+drops), so ``B`` batched environments equal ``B`` separate runs bit for bit under every option.
+
+The robustness options (:mod:`randomization`, :mod:`actuators`, :mod:`sensing`, :mod:`disturbances`,
+:mod:`slip`) are wired in here; with all of them off the engine takes exactly the original path.
 """
 
 from __future__ import annotations
@@ -13,11 +18,16 @@ from typing import NamedTuple
 import numpy as np
 
 from . import dynamics
+from .actuators import ActuatorState
 from .config import EnvConfig
+from .disturbances import equivalent_wheel_torque, external_wrench
 from .errors import FormationErrors, compute_errors
 from .formation import FormationTargets, evaluate_formation
 from .observation import build_observation, build_state, observation_bounds, state_bounds
+from .randomization import RANDOMIZED_FIELDS, field_scales, sample_scales
 from .reward import RewardTerms, compute_reward
+from .sensing import MessageChannel, broadcast_of, measure
+from .slip import apply_lateral_motion, lateral_force
 
 __all__ = ["Engine", "StepResult", "TERMINATION_REASONS"]
 
@@ -67,6 +77,21 @@ class Engine:
         self.robot_state = np.zeros((batch_size, config.n_robots, dynamics.STATE_DIM))
         self.step_count = np.zeros(batch_size, dtype=np.int64)
         self._last: StepResult | None = None
+        shape = (batch_size, config.n_robots)
+        #: per-robot factors drawn at reset, name -> (B, N) (all 1 without randomisation)
+        self.param_factors: dict[str, np.ndarray] = {name: np.ones(shape) for name in RANDOMIZED_FIELDS}
+        #: lateral (skid) velocity [m/s], (B, N); stays 0 unless ``friction_coefficient`` is set
+        self.lateral_velocity = np.zeros(shape)
+        #: whether each robot skidded during the latest step, (B, N)
+        self.slipping = np.zeros(shape, dtype=bool)
+        #: the state each robot measured (equal to ``robot_state`` without measurement noise), (B, N, 5)
+        self.measured_state = self.robot_state
+        self._rngs: list[np.random.Generator | None] = [None] * batch_size
+        self._actuator = ActuatorState(config.actuators, batch_size, config.n_robots, config.dt)
+        self._channel = MessageChannel(config.sensing, batch_size, config.n_robots)
+        self._perturbed = (
+            config.actuators.enabled or bool(config.disturbances) or config.friction_coefficient is not None
+        )
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -112,11 +137,29 @@ class Engine:
                 new[k, :, dynamics.THETA] += rng.normal(0.0, cfg.init_heading_noise, size=self.n_robots)
         self.robot_state[ids] = new
         self.step_count[ids] = 0
+        for k, i in enumerate(ids):
+            self._rngs[i] = rngs[k]
+        if cfg.randomization.enabled:
+            self._randomize(ids, rngs)
+        self._actuator.reset(ids)
+        self.lateral_velocity[ids] = 0.0
+        self.slipping[ids] = False
         zero = np.zeros((self.batch_size, self.n_robots, 2))
         torque = zero if self._last is None else self._last.torque.copy()
         torque[ids] = 0.0
-        self._last = self._evaluate(torque)
+        self._last = self._evaluate(torque, reset_ids=ids)
         return self._last
+
+    def _randomize(self, ids: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
+        """Draw new parameter factors for environments ``ids`` and rebuild their physical parameters."""
+        cfg = self.config
+        for k, i in enumerate(ids):
+            for name, f in sample_scales(cfg.randomization, rngs[k], self.n_robots).items():
+                self.param_factors[name][i] = f
+        scale = field_scales({name: f[ids] for name, f in self.param_factors.items()})
+        new = cfg.robot.broadcast(ids.size, self.n_robots, scale)
+        for mine, fresh in zip(self.params, new, strict=True):
+            mine[ids] = fresh
 
     def check_action(self, action: np.ndarray) -> np.ndarray:
         """Validate an action array of shape ``(B, N, 2)``; return it as float64 (not yet clipped)."""
@@ -140,36 +183,114 @@ class Engine:
             raise RuntimeError("call reset() before step()")
         cfg = self.config
         torque = dynamics.saturate(np.clip(a, self.action_low, self.action_high) * self.action_scale, cfg.torque_limit)
+        lagrange = None
         with np.errstate(over="ignore", invalid="ignore"):
-            self.robot_state = dynamics.integrate(
-                self.robot_state,
-                torque,
-                self.params,
-                cfg.dt,
-                cfg.frame_skip,
-                cfg.integrator,  # type: ignore[arg-type]
-            )
+            if self._perturbed:
+                torque, lagrange = self._integrate_perturbed(torque)
+            else:
+                self.robot_state = dynamics.integrate(
+                    self.robot_state,
+                    torque,
+                    self.params,
+                    cfg.dt,
+                    cfg.frame_skip,
+                    cfg.integrator,  # type: ignore[arg-type]
+                )
         self.step_count += 1
-        self._last = self._evaluate(torque)
+        self._last = self._evaluate(torque, lagrange=lagrange)
         return self._last
 
-    # ------------------------------------------------------------------------------------------
-    def _evaluate(self, torque: np.ndarray) -> StepResult:
-        with np.errstate(over="ignore", invalid="ignore"):  # non-finite states are detected and reported below
-            return self._evaluate_unchecked(torque)
+    def _integrate_perturbed(self, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Physics steps with actuator dynamics, external pushes and/or slip; same integrator as the default path.
 
-    def _evaluate_unchecked(self, torque: np.ndarray) -> StepResult:
+        :returns: the wheel torques applied during the last physics step and the Lagrange multipliers.
+        """
+        cfg, p = self.config, self.params
+        command = self._actuator.delay(command)
+        state, u = self.robot_state, self.lateral_velocity
+        mu = cfg.friction_coefficient
+        slipping = np.zeros_like(self.slipping)
+        t0 = self.time
+        for s in range(cfg.frame_skip):
+            torque = self._actuator.lag(command)
+            total = torque
+            f_lat = np.zeros_like(u)
+            if cfg.disturbances:
+                force, tau_z = external_wrench(cfg.disturbances, t0 + s * cfg.dt, self.n_robots, cfg.control_dt)
+                c, sn = np.cos(state[..., dynamics.THETA]), np.sin(state[..., dynamics.THETA])
+                f_lat = -sn * force[..., 0] + c * force[..., 1]
+                total = total + equivalent_wheel_torque(c * force[..., 0] + sn * force[..., 1], tau_z, p)
+            if mu is not None:
+                slip = lateral_force(state, u, f_lat, p, mu, cfg.dt)
+                total = total + equivalent_wheel_torque(p.m * u * state[..., dynamics.OMEGA], np.zeros_like(u), p)
+                theta0 = state[..., dynamics.THETA].copy()
+            state = dynamics.integrate(state, total, p, cfg.dt, 1, cfg.integrator)  # type: ignore[arg-type]
+            if mu is not None:
+                apply_lateral_motion(state, theta0, u, slip.u_next, cfg.dt)
+                u = slip.u_next
+                slipping |= slip.slipping
+        self.robot_state = state
+        self.lateral_velocity = u
+        self.slipping = slipping
+        v_dot, w_dot = dynamics.accelerations(total, p)
+        lagrange = dynamics.lagrange_multipliers(state, torque, v_dot, w_dot, p)
+        if mu is not None:
+            lagrange[..., 0] = slip.friction
+        elif cfg.disturbances:
+            lagrange[..., 0] -= f_lat
+        return torque, lagrange
+
+    # ------------------------------------------------------------------------------------------
+    def _evaluate(
+        self, torque: np.ndarray, *, lagrange: np.ndarray | None = None, reset_ids: np.ndarray | None = None
+    ) -> StepResult:
+        with np.errstate(over="ignore", invalid="ignore"):  # non-finite states are detected and reported below
+            return self._evaluate_unchecked(torque, lagrange, reset_ids)
+
+    def _observe(self, targets: FormationTargets, err: FormationErrors, reset_ids: np.ndarray | None) -> np.ndarray:
+        """Observations through the sensing model: measured own state, and neighbour terms from messages."""
+        sensing = self.config.sensing
+        frac = np.minimum(self.step_count / self.config.max_steps, 1.0)
+        if not sensing.enabled:
+            return build_observation(self.robot_state, targets, err, frac)
+        if not sensing.noisy:
+            self.measured_state = self.robot_state
+        elif reset_ids is None:
+            self.measured_state = measure(self.robot_state, sensing, self._rngs)  # type: ignore[arg-type]
+        else:
+            measured = self.measured_state.copy()
+            rngs = [self._rngs[i] for i in reset_ids]
+            measured[reset_ids] = measure(self.robot_state[reset_ids], sensing, rngs)  # type: ignore[arg-type]
+            self.measured_state = measured
+        seen = compute_errors(self.measured_state, targets) if sensing.noisy else err
+        obs = build_observation(self.measured_state, targets, seen, frac)
+        if sensing.messages_imperfect:
+            message = broadcast_of(seen)
+            if reset_ids is None:
+                self._channel.transmit(message, self._rngs)  # type: ignore[arg-type]
+            else:
+                self._channel.reset(reset_ids, message[reset_ids])
+            obs[..., 8:16] = self._channel.sync_terms(seen)
+        return obs
+
+    def _evaluate_unchecked(
+        self, torque: np.ndarray, lagrange: np.ndarray | None, reset_ids: np.ndarray | None
+    ) -> StepResult:
         cfg = self.config
         t = self.time
         targets = evaluate_formation(cfg.formation, self.phi, t)
         err = compute_errors(self.robot_state, targets)
-        v_dot, w_dot = dynamics.accelerations(torque, self.params)
-        lagrange = dynamics.lagrange_multipliers(self.robot_state, torque, v_dot, w_dot, self.params)
-        frac = np.minimum(self.step_count / cfg.max_steps, 1.0)
-        obs = build_observation(self.robot_state, targets, err, frac)
+        if lagrange is None:
+            v_dot, w_dot = dynamics.accelerations(torque, self.params)
+            lagrange = dynamics.lagrange_multipliers(self.robot_state, torque, v_dot, w_dot, self.params)
+        obs = self._observe(targets, err, reset_ids)
         terms = compute_reward(err, torque, cfg.reward)
 
-        finite = np.all(np.isfinite(self.robot_state), axis=(1, 2)) & np.all(np.isfinite(obs), axis=(1, 2))
+        finite = (
+            np.all(np.isfinite(self.robot_state), axis=(1, 2))
+            & np.all(np.isfinite(obs), axis=(1, 2))
+            & np.all(np.isfinite(self.lateral_velocity), axis=1)
+        )
         err_norm = np.sqrt(np.sum(err.e * err.e, axis=-1))
         too_far = np.any(err_norm > cfg.max_position_error, axis=1)
         reason = np.zeros(self.batch_size, dtype=np.int64)

@@ -1,0 +1,148 @@
+"""Imperfect sensing and communication: noisy self-measurement and delayed / dropped neighbour messages.
+
+**Measurement noise.** Each robot measures its own state with independent Gaussian noise, drawn every
+step from its environment's generator: position ``x, y`` (std ``position_noise`` [m]), heading ``θ``
+(``heading_noise`` [rad]), forward speed ``v`` (``speed_noise`` [m/s]) and yaw rate ``ω``
+(``yaw_rate_noise`` [rad/s]). Every *own* entry of the observation (``v``, ``ω``, ``cos θ``, ``sin θ``,
+``e_i``, ``ė_i`` and the body-frame rotations of the targets) is computed from the measured state, so
+the observation stays self-consistent (``cos²θ + sin²θ = 1``). The formation schedule (``q^d``, ``c_i``
+and their derivatives, ``m(t)``) is known exactly. Rewards and termination use the true state.
+
+**Messages.** Every step each robot ``j`` broadcasts the pair ``μ_j = (c_j e_j, d/dt(c_j e_j))`` computed
+from its own measurement. Robot ``i`` keeps the last message it received on each of its two links
+(from ``i−1`` and from ``i+1``). A message takes ``message_delay = d`` environment steps to arrive, and
+each link independently loses each message with probability ``message_drop_prob``; a lost message
+leaves the last received value in place. The synchronisation terms of robot ``i``'s observation are
+then formed from its own fresh value and the received ones:
+
+    ε_i     = c_i e_i − ĉe_{i+1},        ε̇_i     = d/dt(c_i e_i) − ĉė_{i+1}
+    ε_{i−1} = ĉe_{i−1} − c_i e_i,        ε̇_{i−1} = ĉė_{i−1} − d/dt(c_i e_i)
+
+where ``ĉe_j``, ``ĉė_j`` are the last received values. At reset every link holds the robots' reset-time
+broadcast, and until ``d`` steps have passed the arriving message is that one. With every option at
+zero the observation is exactly the noise-free one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import check_int_nonneg, check_nonneg, check_probability
+from .errors import FormationErrors, ring_next, ring_prev
+
+__all__ = ["SensingSpec", "MessageChannel", "broadcast_of", "measure"]
+
+_MAX_DELAY = 1000
+
+
+@dataclass(frozen=True)
+class SensingSpec:
+    """Sensing and communication model (all zero: perfect, instantaneous).
+
+    :param position_noise: std of the measured x, y [m], >= 0.
+    :param heading_noise: std of the measured heading [rad], >= 0.
+    :param speed_noise: std of the measured forward speed [m/s], >= 0.
+    :param yaw_rate_noise: std of the measured yaw rate [rad/s], >= 0.
+    :param message_delay: neighbour-message latency in environment steps, integer in [0, 1000].
+    :param message_drop_prob: probability that a link loses a message, in [0, 1).
+    """
+
+    position_noise: float = 0.0
+    heading_noise: float = 0.0
+    speed_noise: float = 0.0
+    yaw_rate_noise: float = 0.0
+    message_delay: int = 0
+    message_drop_prob: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("position_noise", "heading_noise", "speed_noise", "yaw_rate_noise"):
+            check_nonneg(f"sensing.{name}", getattr(self, name))
+        check_int_nonneg("sensing.message_delay", self.message_delay, _MAX_DELAY)
+        check_probability("sensing.message_drop_prob", self.message_drop_prob)
+
+    @property
+    def noise_std(self) -> np.ndarray:
+        """Std per state entry ``(x, y, θ, v, ω)``, shape ``(5,)``."""
+        p, h, s, w = self.position_noise, self.heading_noise, self.speed_noise, self.yaw_rate_noise
+        return np.array([p, p, h, s, w])
+
+    @property
+    def noisy(self) -> bool:
+        return bool(np.any(self.noise_std > 0))
+
+    @property
+    def messages_imperfect(self) -> bool:
+        return self.message_delay > 0 or self.message_drop_prob > 0
+
+    @property
+    def enabled(self) -> bool:
+        return self.noisy or self.messages_imperfect
+
+
+def measure(state: np.ndarray, spec: SensingSpec, rngs: list[np.random.Generator]) -> np.ndarray:
+    """The measured state ``(B, N, 5)``: ``state`` plus noise, one draw per environment from its generator."""
+    std = spec.noise_std
+    if not np.any(std > 0):
+        return state
+    out = state.copy()
+    cols = np.flatnonzero(std > 0)
+    n = state.shape[1]
+    for k, rng in enumerate(rngs):
+        view = out[k]
+        view[:, cols] += rng.standard_normal((n, cols.size)) * std[cols]
+    return out
+
+
+class MessageChannel:
+    """The neighbour links of ``B`` environments: broadcast history and last received messages.
+
+    A message is the 4-vector ``(c e, d/dt(c e))`` per robot; arrays are ``(B, N, 4)``.
+    """
+
+    def __init__(self, spec: SensingSpec, batch_size: int, n_robots: int) -> None:
+        self.spec = spec
+        d = spec.message_delay
+        self.history = np.zeros((d + 1, batch_size, n_robots, 4))  # ring buffer of broadcasts
+        self._head = 0  # index of the newest broadcast
+        self.from_next = np.zeros((batch_size, n_robots, 4))  # robot i's last message from i+1
+        self.from_prev = np.zeros((batch_size, n_robots, 4))  # robot i's last message from i−1
+
+    def reset(self, ids: np.ndarray, broadcast: np.ndarray) -> None:
+        """Fill every slot and link of environments ``ids`` with their reset-time ``broadcast`` ``(len(ids), N, 4)``."""
+        self.history[:, ids] = broadcast[None]
+        self.from_next[ids] = ring_next(broadcast)
+        self.from_prev[ids] = ring_prev(broadcast)
+
+    def transmit(self, broadcast: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """Record this step's ``broadcast`` ``(B, N, 4)`` and deliver the messages that arrive now."""
+        d = self.spec.message_delay
+        self._head = (self._head + 1) % (d + 1)
+        self.history[self._head] = broadcast
+        arriving = self.history[(self._head - d) % (d + 1)]
+        nxt, prv = ring_next(arriving), ring_prev(arriving)
+        p = self.spec.message_drop_prob
+        if p == 0:
+            self.from_next[:] = nxt
+            self.from_prev[:] = prv
+            return
+        n = broadcast.shape[1]
+        for k, rng in enumerate(rngs):
+            keep = rng.random((2, n)) >= p
+            self.from_next[k, keep[0]] = nxt[k, keep[0]]
+            self.from_prev[k, keep[1]] = prv[k, keep[1]]
+
+    def sync_terms(self, err: FormationErrors) -> np.ndarray:
+        """Robot-side ``(ε_i, ε_{i−1}, ε̇_i, ε̇_{i−1})`` from fresh own values and received ones, ``(B, N, 8)``."""
+        out = np.empty(err.ce.shape[:2] + (8,))
+        out[..., 0:2] = err.ce - self.from_next[..., 0:2]
+        out[..., 2:4] = self.from_prev[..., 0:2] - err.ce
+        out[..., 4:6] = err.ce_dot - self.from_next[..., 2:4]
+        out[..., 6:8] = self.from_prev[..., 2:4] - err.ce_dot
+        return out
+
+
+def broadcast_of(err: FormationErrors) -> np.ndarray:
+    """Each robot's message ``(c e, d/dt(c e))``, shape ``(B, N, 4)``."""
+    return np.concatenate([err.ce, err.ce_dot], axis=-1)
