@@ -258,8 +258,15 @@ _AXIS_MARGIN = 1e-2  # rad: minimum distance of every ϕ_i from the shape's axes
 
 
 def default_phi(n_robots: int) -> np.ndarray:
-    """``ϕ_i = π/4 + 2π i / n`` — evenly spaced, none on an axis for the usual n."""
-    return math.pi / 4 + 2.0 * math.pi * np.arange(n_robots) / n_robots
+    """``ϕ_i = π/4 + 2π i / n`` — evenly spaced; none lies on an axis unless 8 divides n.
+
+    When 8 divides ``n`` that spacing puts robots on the axes (``c_i`` would not exist), so the ring is
+    turned by half a spacing, ``ϕ_i = π/4 + π/n + 2π i / n``, which keeps every robot ``π/n`` from an axis.
+    Either way the clearance from the axes is ``π / lcm(n, 4)``, the best an evenly spaced ring can do;
+    it is at least the required 0.01 rad for every ``n <= 78`` (larger odd ``n`` need explicit angles).
+    """
+    offset = math.pi / 4 + (math.pi / n_robots if n_robots % 8 == 0 else 0.0)
+    return offset + 2.0 * math.pi * np.arange(n_robots) / n_robots
 
 
 @dataclass(frozen=True)
