@@ -41,7 +41,12 @@ Optional Gaussian pose noise (``init_position_noise``, ``init_heading_noise``; o
 ``info[agent]`` holds float64 arrays in SI units: ``pose`` (x, y, θ), ``velocity`` (v, ω),
 ``wheel_torque`` (τ_R, τ_L actually applied), ``position_error`` e_i, ``sync_error`` ε_i,
 ``desired_position`` q_i^d, ``lagrange_multipliers`` (λ1, λ2, λ3); floats ``reward_position``,
-``reward_sync``, ``reward_effort``, ``time``; and the string ``termination_reason``.
+``reward_sync``, ``reward_effort``, ``time``; and the string ``termination_reason``. Also
+``lateral_velocity`` (skid speed [m/s], 0 unless ``friction_coefficient`` is set) and ``slipping``
+(bool, the friction limit was reached during the step). At reset only: ``robot_params``, the robot's
+actual parameters after domain randomisation (``mass``, ``inertia``, ``wheel_radius``, ``half_axle``,
+``wheel_inertia`` in SI units) and ``param_factors``, the drawn factors (``mass``, ``inertia``,
+``wheel_radius``, ``half_axle``; 1 without randomisation).
 
 ## Arguments
 ``scenario`` (a preset name, see :mod:`sync_formation_env.scenarios`, or an ``EnvConfig``),
@@ -137,7 +142,19 @@ class SyncFormationEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         if self.render_mode == "human":
             self.render()
-        return self._obs_dict(res), self._info_dict(res)
+        infos = self._info_dict(res)
+        p = self.engine.params
+        for a, info in infos.items():
+            i = self._agent_index[a]
+            info["robot_params"] = {
+                "mass": float(p.m[0, i]),
+                "inertia": float(p.inertia[0, i]),
+                "wheel_radius": float(p.r[0, i]),
+                "half_axle": float(p.b[0, i]),
+                "wheel_inertia": float(p.wheel_inertia[0, i]),
+            }
+            info["param_factors"] = {k: float(v[0, i]) for k, v in self.engine.param_factors.items()}
+        return self._obs_dict(res), infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """Advance one control step. See the module docstring for the action contract."""
@@ -202,6 +219,8 @@ class SyncFormationEnv(ParallelEnv):
                 "reward_sync": float(res.reward_terms.sync[0, i]),
                 "reward_effort": float(res.reward_terms.effort[0, i]),
                 "time": t,
+                "lateral_velocity": float(self.engine.lateral_velocity[0, i]),
+                "slipping": bool(self.engine.slipping[0, i]),
                 "termination_reason": reason,
             }
         return infos

@@ -4,6 +4,10 @@
 |---|---|---|---|---|
 | ``paper`` | 4, ϕ_i = 45° + 90° i | a = b = 3 m, m: 1 → 3, T = 1 s | fixed at origin | the paper's run (SPEC §2, §5) |
 | ``asymmetric`` | 5, unevenly spaced ϕ | a = 4 m, b = 2.5 m, m: 1 → 3, T = 1.5 s | fixed at origin | coupling when the formation is not symmetric |
+| ``mismatch`` | as ``paper`` | as ``paper`` | fixed at origin | model mismatch: per-robot mass ×U(0.7, 1.3), body inertia ×U(0.6, 1.4), wheel radius and half axle ×U(0.95, 1.05) drawn at reset; torque limit 30 N·m (instead of 50) |
+| ``noisy`` | as ``paper`` | as ``paper`` | fixed at origin | sensing: noise std 1 cm (x, y), 0.01 rad (θ), 0.02 m/s (v), 0.02 rad/s (ω); neighbour messages 4 steps (20 ms) late, 20 % dropped per link |
+| ``slippery`` | as ``paper`` | as ``paper`` | fixed at origin | grip μ = 0.3 (robots skid when ‖λ1‖ > 94 N); lateral impulse 20 N·s on robot 0 at 3 s, 60 N step push along x on robot 2 for 5–6 s, periodic 20 N·m yaw torque (1 s period) on robot 1 for 2–6 s |
+| ``large`` | 32, evenly spaced (:func:`~sync_formation_env.formation.default_phi`) | a = 8 ± 1 m (period 10 s), b = 6 m, m = 1 ± 0.3 (period 8 s) | circle of radius 3 m, period 30 s (0.63 m/s) | scale and trajectory tracking of the whole group, 15 s |
 """
 
 from __future__ import annotations
@@ -14,7 +18,10 @@ from collections.abc import Callable
 from typing import Any
 
 from .config import EnvConfig
-from .formation import ExponentialApproach, FixedCentre, FormationSpec
+from .disturbances import Disturbance
+from .formation import CircleCentre, ExponentialApproach, FixedCentre, FormationSpec, Sinusoid
+from .randomization import DomainRandomization
+from .sensing import SensingSpec
 
 __all__ = ["SCENARIOS", "make_config", "register_scenario", "scenario_names"]
 
@@ -49,7 +56,65 @@ def _asymmetric() -> EnvConfig:
     )
 
 
-SCENARIOS: dict[str, Callable[[], EnvConfig]] = {"paper": _paper, "asymmetric": _asymmetric}
+def _mismatch() -> EnvConfig:
+    return dataclasses.replace(
+        _paper(),
+        randomization=DomainRandomization(
+            mass=(0.7, 1.3), inertia=(0.6, 1.4), wheel_radius=(0.95, 1.05), half_axle=(0.95, 1.05)
+        ),
+        torque_limit=30.0,
+    )
+
+
+def _noisy() -> EnvConfig:
+    return dataclasses.replace(
+        _paper(),
+        sensing=SensingSpec(
+            position_noise=0.01,
+            heading_noise=0.01,
+            speed_noise=0.02,
+            yaw_rate_noise=0.02,
+            message_delay=4,
+            message_drop_prob=0.2,
+        ),
+    )
+
+
+def _slippery() -> EnvConfig:
+    return dataclasses.replace(
+        _paper(),
+        friction_coefficient=0.3,
+        disturbances=(
+            Disturbance(kind="impulse", start=3.0, force=(0.0, 4000.0), robots=(0,)),  # 4000 N · 5 ms = 20 N·s
+            Disturbance(kind="step", start=5.0, duration=1.0, force=(60.0, 0.0), robots=(2,)),
+            Disturbance(kind="periodic", start=2.0, duration=4.0, period=1.0, torque=20.0, robots=(1,)),
+        ),
+    )
+
+
+def _large() -> EnvConfig:
+    return EnvConfig(
+        n_robots=32,
+        formation=FormationSpec(
+            power=Sinusoid(mean=1.0, amplitude=0.3, period=8.0),
+            a=Sinusoid(mean=8.0, amplitude=1.0, period=10.0),
+            b=6.0,
+            centre=CircleCentre(radius=3.0, period=30.0),
+            phi=None,
+        ),
+        horizon=15.0,
+        initial_heading=0.0,
+    )
+
+
+SCENARIOS: dict[str, Callable[[], EnvConfig]] = {
+    "paper": _paper,
+    "asymmetric": _asymmetric,
+    "mismatch": _mismatch,
+    "noisy": _noisy,
+    "slippery": _slippery,
+    "large": _large,
+}
 
 
 def register_scenario(name: str, factory: Callable[[], EnvConfig]) -> None:
@@ -60,6 +125,7 @@ def register_scenario(name: str, factory: Callable[[], EnvConfig]) -> None:
 
 
 def scenario_names() -> tuple[str, ...]:
+    """Names of the registered presets, in registration order."""
     return tuple(SCENARIOS)
 
 
