@@ -1,12 +1,32 @@
 """The batched engine: B environments at once equal B separate runs, bit for bit."""
 
 import numpy as np
+import pytest
 
 from sync_formation_env import Engine, make_config
+from sync_formation_env.actuators import ActuatorSpec
+from sync_formation_env.disturbances import Disturbance
+from sync_formation_env.randomization import DomainRandomization
+from sync_formation_env.sensing import SensingSpec
+
+ALL_OPTIONS = dict(
+    randomization=DomainRandomization(
+        mass=(0.7, 1.3), inertia=(0.6, 1.4), wheel_radius=(0.9, 1.1), half_axle=(0.9, 1.1)
+    ),
+    actuators=ActuatorSpec(motor_time_constant=0.03, control_delay=2),
+    sensing=SensingSpec(0.02, 0.02, 0.05, 0.05, message_delay=3, message_drop_prob=0.3),
+    disturbances=(
+        Disturbance("impulse", start=0.3, force=(0.0, 5000.0), robots=(1,)),
+        Disturbance("periodic", start=0.1, force=(80.0, -40.0), torque=15.0, period=0.4),
+    ),
+    friction_coefficient=0.3,
+    frame_skip=2,
+)
 
 
-def test_batched_equals_separate_runs_bit_for_bit():
-    cfg = make_config("asymmetric", init_position_noise=0.2, init_heading_noise=0.4)
+@pytest.mark.parametrize("options", [{}, ALL_OPTIONS], ids=["default", "all_options"])
+def test_batched_equals_separate_runs_bit_for_bit(options):
+    cfg = make_config("asymmetric", init_position_noise=0.2, init_heading_noise=0.4, **options)
     B, T = 6, 300
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1.3, 1.3, (T, B, cfg.n_robots, 2))
@@ -23,6 +43,30 @@ def test_batched_equals_separate_runs_bit_for_bit():
             for field in ("obs", "reward", "torque", "lagrange", "terminated", "truncated"):
                 np.testing.assert_array_equal(getattr(res, field)[0], getattr(outs[k], field)[j], err_msg=field)
         np.testing.assert_array_equal(single.robot_state[0], batched.robot_state[j])
+        np.testing.assert_array_equal(single.lateral_velocity[0], batched.lateral_velocity[j])
+        for name, f in single.param_factors.items():
+            np.testing.assert_array_equal(f[0], batched.param_factors[name][j])
+    if options:  # the options really acted
+        assert batched.slipping.any() or np.any(batched.lateral_velocity != 0)
+        assert np.unique(batched.param_factors["mass"]).size == B * cfg.n_robots
+
+
+def test_partial_reset_with_all_options_matches_a_fresh_engine():
+    cfg = make_config("paper", **ALL_OPTIONS)
+    eng = Engine(cfg, 3)
+    eng.reset([np.random.default_rng(i) for i in range(3)])
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        eng.step(rng.uniform(-1, 1, (3, 4, 2)))
+    eng.reset([np.random.default_rng(9)], env_ids=[1])
+    fresh = Engine(cfg, 1)
+    fresh.reset([np.random.default_rng(9)])
+    for _ in range(60):
+        a = rng.uniform(-1, 1, (3, 4, 2))
+        res = eng.step(a)
+        ref = fresh.step(a[1:2])
+        np.testing.assert_array_equal(res.obs[1], ref.obs[0])
+        np.testing.assert_array_equal(res.torque[1], ref.torque[0])
 
 
 def test_partial_reset_leaves_other_environments_alone():
