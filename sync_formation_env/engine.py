@@ -262,7 +262,11 @@ class Engine:
             rngs = [self._rngs[i] for i in reset_ids]
             measured[reset_ids] = measure(self.robot_state[reset_ids], sensing, rngs)  # type: ignore[arg-type]
             self.measured_state = measured
-        seen = compute_errors(self.measured_state, targets) if sensing.noisy else err
+        if sensing.noisy:
+            slip_u = self.lateral_velocity if self.config.friction_coefficient is not None else None
+            seen = compute_errors(self.measured_state, targets, lateral_velocity=slip_u)
+        else:
+            seen = err
         obs = build_observation(self.measured_state, targets, seen, frac)
         if sensing.messages_imperfect:
             message = broadcast_of(seen)
@@ -279,7 +283,8 @@ class Engine:
         cfg = self.config
         t = self.time
         targets = evaluate_formation(cfg.formation, self.phi, t)
-        err = compute_errors(self.robot_state, targets)
+        slip_u = self.lateral_velocity if cfg.friction_coefficient is not None else None
+        err = compute_errors(self.robot_state, targets, lateral_velocity=slip_u)
         if lagrange is None:
             v_dot, w_dot = dynamics.accelerations(torque, self.params)
             lagrange = dynamics.lagrange_multipliers(self.robot_state, torque, v_dot, w_dot, self.params)

@@ -41,15 +41,22 @@ class FormationErrors(NamedTuple):
     q_dot: np.ndarray  #: the robot's world velocity q̇_i = v (cos θ, sin θ) [m/s]
 
 
-def compute_errors(state: np.ndarray, targets: FormationTargets) -> FormationErrors:
+def compute_errors(
+    state: np.ndarray, targets: FormationTargets, *, lateral_velocity: np.ndarray | None = None
+) -> FormationErrors:
     """Position and synchronisation errors and their rates.
 
     :param state: robot states ``(B, N, 5)``.
     :param targets: the formation evaluated at the same times.
+    :param lateral_velocity: skid velocity ``u`` ``(B, N)`` [m/s] when the robots can slip
+        (:mod:`~sync_formation_env.slip`); then ``q̇ = v h + u n``. ``None``: no slip, ``q̇ = v h``.
     """
     theta = state[..., THETA]
     v = state[..., V]
     q_dot = np.stack([v * np.cos(theta), v * np.sin(theta)], axis=-1)
+    if lateral_velocity is not None:
+        q_dot[..., 0] -= lateral_velocity * np.sin(theta)
+        q_dot[..., 1] += lateral_velocity * np.cos(theta)
     e = targets.q - state[..., :2]
     e_dot = targets.q_dot - q_dot
     ce = targets.c * e

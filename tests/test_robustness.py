@@ -96,6 +96,9 @@ def test_lateral_push_skids_only_beyond_the_friction_limit(force):
         np.testing.assert_allclose(eng.robot_state[0, :, 1] - y0, 0.5 * a * (n * dt) ** 2, rtol=1e-12)
         assert eng.slipping.all()
         np.testing.assert_allclose(res.lagrange[0, :, 0], -limit)
+        # heading 0: the skid is along +y and enters the robots' velocity and error rate
+        np.testing.assert_allclose(res.errors.q_dot[0, :, 1], eng.lateral_velocity[0], rtol=1e-12)
+        np.testing.assert_allclose(res.errors.e_dot[0], res.targets.q_dot[0] - res.errors.q_dot[0])
 
 
 def test_ample_grip_reproduces_the_no_slip_trajectory_exactly():
