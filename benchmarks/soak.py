@@ -80,7 +80,7 @@ def _soak_preset(name: str, env_steps: int, args: SoakArgs, seeds: np.random.See
     act_rng = np.random.default_rng(seeds.spawn(1)[0])
     half = args.batch // 2
     shape = (args.batch, cfg.n_robots, 2)
-    n_batched = args.warmup if warm else max(1, env_steps // args.batch)
+    n_batched = args.warmup if warm else max(1, -(-env_steps // args.batch))  # ceil: at least env_steps
     t0 = time.perf_counter()
     for _ in tqdm(range(n_batched), desc=f"{name:>10}", disable=warm, leave=False):
         a = act_rng.uniform(-1.0, 1.0, shape)
@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> dict:
         p.error("--batch must be >= 2 and --steps >= 1")
     names = scenario_names()
     root = np.random.SeedSequence(args.seed)
-    per_preset = args.steps // len(names)
+    per_preset = -(-args.steps // len(names))  # ceil, so the total is at least --steps
 
     for k, name in enumerate(names):  # warm-up: imports, caches, first allocations
         _soak_preset(name, 0, args, root.spawn(len(names))[k], warm=True)

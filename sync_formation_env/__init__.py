@@ -1,6 +1,8 @@
 """sync_formation_env — multi-robot time-varying formation benchmark (PettingZoo parallel API)."""
 
+from .actuators import ActuatorSpec
 from .config import EnvConfig, RewardWeights
+from .disturbances import Disturbance
 from .engine import Engine, StepResult
 from .env import SyncFormationEnv, parallel_env
 from .formation import (
@@ -15,11 +17,14 @@ from .formation import (
 )
 from .observation import OBS_INDEX, OBS_NAMES
 from .params import RobotParams
-from .scenarios import make_config, scenario_names
+from .randomization import DomainRandomization
+from .scenarios import SCENARIOS, make_config, scenario_names
+from .sensing import SensingSpec
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ActuatorSpec", "Disturbance", "DomainRandomization", "SCENARIOS", "SensingSpec",
     "CircleCentre", "Constant", "Engine", "EnvConfig", "ExponentialApproach", "FixedCentre", "FormationSpec",
     "LemniscateCentre", "LineCentre", "OBS_INDEX", "OBS_NAMES", "RewardWeights", "RobotParams", "Sinusoid",
     "StepResult", "SyncFormationEnv", "make_config", "parallel_env", "scenario_names", "__version__",

@@ -4,7 +4,10 @@
 N nonholonomic wheeled mobile robots must track desired positions on a super-ellipse whose shape
 changes in time (SPEC §2) while keeping the formation synchronised with their ring neighbours.
 The physics is the reduced Lagrangian model of a differential-drive robot with wheel inertia,
-torque saturation and RK4 integration (SPEC §1); robots never slip sideways.
+torque saturation and RK4 integration (SPEC §1); robots never slip sideways unless the optional
+friction limit (``friction_coefficient``, :mod:`sync_formation_env.slip`) is set. Further optional
+robustness settings: domain randomisation, actuator lag and delay, sensing noise and neighbour-message
+delay/drops, external disturbances (see the README's "Scenarios and robustness options").
 
 ## Agents
 ``robot_0 … robot_{N-1}``, ordered around the ring: robot i's neighbours are i−1 and i+1 (mod N).

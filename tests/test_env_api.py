@@ -12,6 +12,9 @@ CONFIGS = [
     {"scenario": "asymmetric"},
     {"n_robots": 3, "integrator": "euler", "frame_skip": 4},
     {"n_robots": 7, "action_mode": "physical", "torque_limit": float("inf")},
+    {"scenario": "mismatch"},
+    {"scenario": "noisy"},
+    {"scenario": "slippery", "frame_skip": 2},
 ]
 
 
