@@ -291,11 +291,9 @@ class Engine:
         obs = self._observe(targets, err, reset_ids)
         terms = compute_reward(err, torque, cfg.reward)
 
-        finite = (
-            np.all(np.isfinite(self.robot_state), axis=(1, 2))
-            & np.all(np.isfinite(obs), axis=(1, 2))
-            & np.all(np.isfinite(self.lateral_velocity), axis=1)
-        )
+        finite = np.all(np.isfinite(self.robot_state), axis=(1, 2)) & np.all(np.isfinite(obs), axis=(1, 2))
+        if slip_u is not None:
+            finite &= np.all(np.isfinite(slip_u), axis=1)
         err_norm = np.sqrt(np.sum(err.e * err.e, axis=-1))
         too_far = np.any(err_norm > cfg.max_position_error, axis=1)
         reason = np.zeros(self.batch_size, dtype=np.int64)
