@@ -58,6 +58,11 @@ class Engine:
 
     :param config: the environment settings (shared by all ``B`` environments).
     :param batch_size: ``B`` (>= 1).
+
+    Arrays kept per environment (batch axis first): ``robot_state`` ``(B, N, 5)``, ``params`` (the
+    actual, possibly randomised, robot parameters, each ``(B, N)``), ``param_factors`` (the drawn
+    factors, each ``(B, N)``), ``lateral_velocity`` and ``slipping`` ``(B, N)`` (slip option),
+    ``measured_state`` ``(B, N, 5)`` (sensing option), ``step_count`` ``(B,)``.
     """
 
     def __init__(self, config: EnvConfig, batch_size: int = 1) -> None:

@@ -23,7 +23,7 @@ import numpy as np
 
 from ._validate import check_range_pair
 
-__all__ = ["DomainRandomization", "RANDOMIZED_FIELDS", "sample_scales"]
+__all__ = ["DomainRandomization", "RANDOMIZED_FIELDS", "field_scales", "sample_scales"]
 
 #: factor name -> the :class:`~sync_formation_env.params.RobotParams` fields it multiplies.
 RANDOMIZED_FIELDS: dict[str, tuple[str, ...]] = {
