@@ -1,0 +1,291 @@
+"""Batched environment API: ``B`` environments of ``N`` robots stepped in one call, with auto-reset.
+
+:class:`BatchedEnv` is a thin layer over :class:`~sync_formation_env.engine.Engine` (the same physics
+as the PettingZoo environment, never a second copy). Arrays carry the batch axis first: observations
+``(B, N, D)``, actions ``(B, N, 2)``, rewards ``(B, N)``, episode flags ``(B,)``.
+
+## Seeding
+``reset(seed=s)`` seeds environment ``j`` exactly like ``parallel_env().reset(seed=s + j)``
+(``gymnasium.utils.seeding.np_random(s + j)``); ``reset(seed=[s_0, …, s_{B−1}])`` gives each its own
+seed. Each environment keeps its own generator: an automatic reset continues that environment's
+stream, exactly like an unseeded ``parallel_env().reset()``. So environment ``j`` of a
+``BatchedEnv`` sees, step for step, what a PettingZoo environment sees after ``reset(seed=s + j)``
+when it is given the same actions and reset without a seed at every episode end.
+
+## Auto-reset (same step)
+When environment ``j`` terminates or truncates at a step, it is reset inside that ``step`` call. The
+returned observation ``obs[j]`` is then the first observation of the new episode, while
+``rewards[j]``, ``terminated[j]``, ``truncated[j]`` and every per-step entry of ``infos`` describe the
+transition that ended the old episode (they are its *final info*). In addition:
+
+* ``infos["reset_mask"]`` ``(B,)`` bool — the environments reset during this step (``terminated |
+  truncated``). A wrapper that keeps per-environment state (e.g. a controller's integral) clears it
+  where this is true.
+* ``infos["final_observation"]`` ``(B, N, D)`` float32 — the last observation of the episode that
+  ended; equal to ``obs`` where ``reset_mask`` is false.
+* ``infos["episode"]`` — statistics of the finished episodes, valid where ``reset_mask`` is true
+  (zeros elsewhere), see :data:`EPISODE_KEYS`.
+
+## Per-step infos
+Float64 arrays in SI units, shapes ``(B, N, k)``: ``pose`` (x, y, θ), ``velocity`` (v, ω),
+``wheel_torque``, ``position_error`` e_i, ``sync_error`` ε_i, ``desired_position``,
+``lagrange_multipliers``; ``(B, N)``: ``reward_position``, ``reward_sync``, ``reward_effort``; ``(B,)``:
+``time`` [s] and ``termination_reason`` (int codes into :data:`~sync_formation_env.engine.TERMINATION_REASONS`).
+The arrays are not copied per step: treat them as read-only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+
+from .config import EnvConfig
+from .dynamics import THETA, V
+from .engine import Engine, StepResult
+from .observation import OBS_DIM
+from .rendering import Renderer
+from .scenarios import make_config
+
+__all__ = ["BatchedEnv", "BatchedEnvLike", "EPISODE_KEYS", "episode_seeds"]
+
+#: Keys of ``infos["episode"]``; each is valid where ``infos["reset_mask"]`` is true.
+#:
+#: * ``return`` ``(B, N)`` — each robot's undiscounted episode return;
+#: * ``length`` ``(B,)`` int — steps in the episode;
+#: * ``mean_position_error``, ``mean_sync_error`` ``(B, N)`` [m] — time averages of ‖e_i‖ and ‖ε_i‖
+#:   over the episode's steps;
+#: * ``max_position_error`` ``(B, N)`` [m] — largest ‖e_i‖ of the episode;
+#: * ``final_position_error``, ``final_sync_error`` ``(B, N)`` [m] — ‖e_i‖ and ‖ε_i‖ at its last step;
+#: * ``team_return`` ``(B,)`` — the robots' mean return; ``team_mean_position_error``,
+#:   ``team_mean_sync_error``, ``team_final_position_error``, ``team_final_sync_error`` ``(B,)`` [m] —
+#:   the robots' means of the per-robot values; ``team_max_position_error`` ``(B,)`` — their maximum;
+#: * ``termination_reason`` ``(B,)`` int — why it ended (0 ``""`` = truncation at the horizon).
+EPISODE_KEYS = (
+    "return", "length", "mean_position_error", "mean_sync_error", "max_position_error",
+    "final_position_error", "final_sync_error", "team_return", "team_mean_position_error",
+    "team_mean_sync_error", "team_max_position_error", "team_final_position_error",
+    "team_final_sync_error", "termination_reason",
+)  # fmt: skip
+
+RENDER_MODES = (None, "rgb_array")
+
+
+def episode_seeds(seed: int | Sequence[int] | None, num_envs: int) -> list[int | None]:
+    """The per-environment seeds of ``reset(seed=seed)``: ``seed + j``, the given list, or ``None`` each.
+
+    :raises ValueError: a list of the wrong length, or seeds that are not non-negative integers.
+    """
+    if seed is None:
+        return [None] * num_envs
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        if seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed}")
+        return [int(seed) + j for j in range(num_envs)]
+    seeds = list(seed)
+    if len(seeds) != num_envs:
+        raise ValueError(
+            f"seed must be an int or a sequence of {num_envs} ints (one per environment), got {len(seeds)}"
+        )
+    for s in seeds:
+        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+            raise ValueError(f"every per-environment seed must be a non-negative integer, got {s!r}")
+    return [int(s) for s in seeds]
+
+
+@runtime_checkable
+class BatchedEnvLike(Protocol):
+    """What a batched environment (or a wrapper around one) offers; see :class:`BatchedEnv`."""
+
+    config: EnvConfig
+    num_envs: int
+    n_robots: int
+    observation_space: spaces.Box
+    action_space: spaces.Box
+    render_mode: str | None
+
+    def reset(self, seed: int | Sequence[int] | None = None) -> tuple[np.ndarray, dict[str, Any]]: ...
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]: ...
+
+    def render(self) -> np.ndarray | None: ...
+
+    def close(self) -> None: ...
+
+
+class BatchedEnv:
+    """``B`` environments × ``N`` robots stepped in one call, per-environment auto-reset.
+
+    The MDP of every environment is the PettingZoo environment's
+    (:class:`~sync_formation_env.env.SyncFormationEnv`); see the module docstring for seeding,
+    auto-reset and the ``infos`` layout.
+
+    :param num_envs: ``B`` (>= 1).
+    :param scenario: a preset name (:func:`~sync_formation_env.scenarios.scenario_names`) or an
+        :class:`~sync_formation_env.config.EnvConfig`.
+    :param render_mode: ``None`` or ``"rgb_array"`` (frames of one environment).
+    :param render_env: index of the environment that :meth:`render` draws (``0 <= render_env < B``).
+    :param render_size: frame side [px] (>= 64).
+    :param settings: any :class:`~sync_formation_env.config.EnvConfig` field as a keyword override.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        num_envs: int,
+        scenario: str | EnvConfig = "paper",
+        *,
+        render_mode: str | None = None,
+        render_env: int = 0,
+        render_size: int = 512,
+        **settings: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
+        num_envs = int(num_envs)
+        if isinstance(render_env, bool) or not isinstance(render_env, (int, np.integer)):
+            raise ValueError(f"render_env must be an integer in [0, {num_envs - 1}], got {render_env!r}")
+        if not 0 <= render_env < num_envs:
+            raise ValueError(f"render_env must be in [0, {num_envs - 1}], got {render_env}")
+        self.config: EnvConfig = make_config(scenario, **settings)
+        self.num_envs = num_envs
+        self.n_robots = self.config.n_robots
+        self.render_mode = render_mode
+        self.render_env = int(render_env)
+        self.engine = Engine(self.config, batch_size=num_envs)
+        self._renderer = Renderer(self.config.formation, size=render_size) if render_mode else None
+        self.observation_space = spaces.Box(self.engine.obs_low, self.engine.obs_high, (OBS_DIM,), np.float32)
+        self.action_space = spaces.Box(self.engine.action_low, self.engine.action_high, (2,), np.float32)
+        self._rngs: list[np.random.Generator | None] = [None] * num_envs
+        shape = (num_envs, self.n_robots)
+        self._ep_return = np.zeros(shape)
+        self._ep_err_sum = np.zeros(shape)
+        self._ep_sync_sum = np.zeros(shape)
+        self._ep_err_max = np.zeros(shape)
+        self._started = False
+
+    # ------------------------------------------------------------------------------------------
+    def reset(self, seed: int | Sequence[int] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every environment.
+
+        :param seed: ``s`` seeds environment ``j`` with ``s + j``; a sequence gives one seed per
+            environment; ``None`` continues each environment's generator (fresh entropy the first time).
+        :returns: ``obs`` ``(B, N, D)`` float32 and ``infos`` (per-step arrays as in :meth:`step`,
+            without ``final_observation`` and ``episode``; ``reset_mask`` all true).
+        """
+        for j, s in enumerate(episode_seeds(seed, self.num_envs)):
+            if s is not None or self._rngs[j] is None:
+                self._rngs[j] = seeding.np_random(s)[0]
+        # the engine resets in place: keep the arrays handed out with the previous step's infos intact
+        self.engine.robot_state = self.engine.robot_state.copy()
+        res = self.engine.reset(self._rngs)  # type: ignore[arg-type]
+        self._clear_stats(slice(None))
+        self._started = True
+        infos = self._step_infos(res, self.engine.robot_state)
+        infos["reset_mask"] = np.ones(self.num_envs, dtype=bool)
+        return res.obs, infos
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Advance every environment by one control step; reset the ones that finished.
+
+        :param actions: ``(B, N, 2)`` in the units of ``config.action_mode`` (clipped to the box).
+        :returns: ``obs`` ``(B, N, D)`` float32, ``rewards`` ``(B, N)`` float64, ``terminated`` ``(B,)``,
+            ``truncated`` ``(B,)``, ``infos`` (module docstring).
+        :raises ValueError: wrong shape or non-finite actions (nothing is changed).
+        :raises RuntimeError: before the first :meth:`reset`.
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        res = self.engine.step(actions)
+        state = self.engine.robot_state
+        done = res.terminated | res.truncated
+        err_norm = np.sqrt(np.sum(res.errors.e * res.errors.e, axis=-1))
+        sync_norm = np.sqrt(np.sum(res.errors.sync * res.errors.sync, axis=-1))
+        self._ep_return += res.reward
+        self._ep_err_sum += err_norm
+        self._ep_sync_sum += sync_norm
+        np.maximum(self._ep_err_max, err_norm, out=self._ep_err_max)
+        ids = np.flatnonzero(done)
+        episode = self._episode_stats(res, ids, err_norm, sync_norm)
+        obs = res.obs
+        if ids.size:
+            state = state.copy()  # the reset below overwrites the finished environments' rows in place
+            self._clear_stats(ids)
+            obs = self.engine.reset([self._rngs[j] for j in ids], env_ids=ids).obs  # type: ignore[misc]
+        infos = self._step_infos(res, state)
+        infos["reset_mask"] = done
+        infos["final_observation"] = res.obs
+        infos["episode"] = episode
+        return obs, res.reward, res.terminated, res.truncated, infos
+
+    # ------------------------------------------------------------------------------------------
+    def _clear_stats(self, ids: slice | np.ndarray) -> None:
+        for a in (self._ep_return, self._ep_err_sum, self._ep_sync_sum, self._ep_err_max):
+            a[ids] = 0.0
+
+    def _episode_stats(
+        self, res: StepResult, ids: np.ndarray, err_norm: np.ndarray, sync_norm: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        B, N = self.num_envs, self.n_robots
+        out = {k: np.zeros((B, N)) for k in EPISODE_KEYS if not k.startswith("team") and k != "length"}
+        out["length"] = np.zeros(B, dtype=np.int64)
+        out["termination_reason"] = np.zeros(B, dtype=np.int64)
+        if ids.size:
+            length = self.engine.step_count[ids]
+            out["length"][ids] = length
+            out["return"][ids] = self._ep_return[ids]
+            out["mean_position_error"][ids] = self._ep_err_sum[ids] / length[:, None]
+            out["mean_sync_error"][ids] = self._ep_sync_sum[ids] / length[:, None]
+            out["max_position_error"][ids] = self._ep_err_max[ids]
+            out["final_position_error"][ids] = err_norm[ids]
+            out["final_sync_error"][ids] = sync_norm[ids]
+            out["termination_reason"][ids] = res.reason[ids]
+        for k in ("return", "mean_position_error", "mean_sync_error", "final_position_error", "final_sync_error"):
+            out[f"team_{k}"] = out[k].mean(axis=1)
+        out["team_max_position_error"] = out["max_position_error"].max(axis=1)
+        return out
+
+    def _step_infos(self, res: StepResult, state: np.ndarray) -> dict[str, Any]:
+        return {
+            "pose": state[..., : THETA + 1],
+            "velocity": state[..., V : V + 2],
+            "wheel_torque": res.torque,
+            "position_error": res.errors.e,
+            "sync_error": res.errors.sync,
+            "desired_position": res.targets.q,
+            "lagrange_multipliers": res.lagrange,
+            "reward_position": res.reward_terms.position,
+            "reward_sync": res.reward_terms.sync,
+            "reward_effort": res.reward_terms.effort,
+            "time": res.time,
+            "termination_reason": res.reason,
+        }
+
+    # ------------------------------------------------------------------------------------------
+    def state(self) -> np.ndarray:
+        """Global state of every environment for centralised critics, ``(B, 12·N + 5)`` float32."""
+        return self.engine.global_state()
+
+    def render(self) -> np.ndarray | None:
+        """The ``render_env``-th environment's current frame, ``(H, W, 3)`` uint8 (``None`` without a render mode)."""
+        if self._renderer is None:
+            return None
+        res = self.engine.last
+        j = self.render_env
+        return self._renderer.render(
+            pose=self.engine.robot_state[j, :, : THETA + 1],
+            desired=res.targets.q[j],
+            centre=res.targets.centre[j],
+            power=float(res.targets.power[j]),
+            axes=res.targets.axes[j],
+            half_axle=self.engine.params.b[j],
+        )
+
+    def close(self) -> None:
+        """Nothing to release (kept for API symmetry)."""
