@@ -1,0 +1,348 @@
+"""Speed benchmark: ``python -m sync_formation_env.bench`` prints one table and writes JSON.
+
+What it measures (the ``paper`` scenario: N = 4 robots, RK4, dt = 5 ms, no frame skip):
+
+* the PettingZoo ``parallel_env``: environment steps per second with random actions (dicts in and out);
+* the batched engine (:class:`~sync_formation_env.engine.Engine`, the whole step: physics,
+  formation, errors, observations, rewards) and :class:`~sync_formation_env.vector.BatchedEnv`
+  (plus auto-reset and episode statistics): robot-steps per second for each ``B``;
+* the stable-baselines3 VecEnv (``training.vec_env``, one slot per robot): slot-steps per second;
+* the reference controller's cost per step, if ``baselines.make_policy`` exists;
+* reference points measured in the same run when installed: MPE2 ``simple_spread_v3`` (N = 4,
+  continuous actions, one environment) and VMAS ``navigation`` (4 agents, its default collisions and
+  LiDAR, with every agent's dynamics replaced by VMAS's ``DiffDrive``, RK4) at the same ``B``;
+* peak memory of the engine at each ``B`` (``tracemalloc``: numpy's allocations, in MiB).
+
+Each number is the best of ``--repeats`` timed windows of ``--seconds`` each (the best, because other
+processes on a shared machine only ever slow a run down). Random actions are drawn beforehand, so
+their cost is not counted for any simulator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import importlib
+import json
+import os
+import platform
+import time
+import tracemalloc
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .engine import Engine
+from .env import SyncFormationEnv
+from .scenarios import make_config
+from .vector import BatchedEnv
+
+__all__ = ["BenchSettings", "run_benchmark", "main"]
+
+_POOL = 64  # pre-drawn random action sets, cycled
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    """Benchmark settings.
+
+    :param sizes: batch sizes ``B``.
+    :param seconds: length of one timed window [s] (> 0).
+    :param repeats: timed windows per measurement; the best is kept (>= 1).
+    :param json_path: where the JSON results go (``""``: nowhere).
+    :param references: also time MPE2 and VMAS when they are installed.
+    :param seed: seed of the random actions.
+    """
+
+    sizes: tuple[int, ...] = (1, 64, 1024, 8192)
+    seconds: float = 1.0
+    repeats: int = 3
+    json_path: str = "bench_results.json"
+    references: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.sizes or any(isinstance(b, bool) or not isinstance(b, int) or b < 1 for b in self.sizes):
+            raise ValueError(f"sizes must be integers >= 1, got {self.sizes!r}")
+        if not (self.seconds > 0 and np.isfinite(self.seconds)):
+            raise ValueError(f"seconds must be finite and > 0, got {self.seconds!r}")
+        if isinstance(self.repeats, bool) or not isinstance(self.repeats, int) or self.repeats < 1:
+            raise ValueError(f"repeats must be an integer >= 1, got {self.repeats!r}")
+
+
+@dataclass
+class Results:
+    """Rates per measurement; ``None`` where a measurement was not possible (see ``notes``)."""
+
+    settings: dict[str, Any]
+    machine: dict[str, Any]
+    pettingzoo_env_steps_per_s: float | None = None
+    mpe2_env_steps_per_s: float | None = None
+    engine_robot_steps_per_s: dict[int, float] = field(default_factory=dict)
+    batched_env_robot_steps_per_s: dict[int, float] = field(default_factory=dict)
+    sb3_vecenv_slot_steps_per_s: dict[int, float] = field(default_factory=dict)
+    baseline_us_per_step: dict[int, float | None] = field(default_factory=dict)
+    vmas_robot_steps_per_s: dict[int, float | None] = field(default_factory=dict)
+    engine_peak_mib: dict[int, float] = field(default_factory=dict)
+    notes: dict[str, str] = field(default_factory=dict)
+
+
+def _best_rate(step: Callable[[int], None], units_per_call: float, s: BenchSettings) -> float:
+    """Best over ``repeats`` windows of calls per second × ``units_per_call``."""
+    step(0)  # warm-up
+    best = 0.0
+    for _ in range(s.repeats):
+        gc.collect()
+        n, t0 = 0, time.perf_counter()
+        while True:
+            step(n)
+            n += 1
+            dt = time.perf_counter() - t0
+            if dt >= s.seconds and n >= 3:
+                break
+        best = max(best, n * units_per_call / dt)
+    return best
+
+
+# --- this project ------------------------------------------------------------------------------
+def _pettingzoo(s: BenchSettings) -> float:
+    env = SyncFormationEnv("paper")
+    env.reset(seed=s.seed)
+    rng = np.random.default_rng(s.seed)
+    pool = rng.uniform(-1, 1, (_POOL, env.config.n_robots, 2)).astype(np.float32)
+    pool_dicts = [{a: pool[p, i] for i, a in enumerate(env.possible_agents)} for p in range(_POOL)]
+
+    def step(n: int) -> None:
+        if not env.agents:
+            env.reset()
+        env.step(pool_dicts[n % _POOL])
+
+    return _best_rate(step, 1.0, s)
+
+
+def _actions(B: int, N: int, s: BenchSettings) -> np.ndarray:
+    return np.random.default_rng(s.seed).uniform(-1, 1, (min(_POOL, max(2, 4096 // B)), B, N, 2))
+
+
+def _engine(B: int, s: BenchSettings) -> float:
+    cfg = make_config("paper")
+    eng = Engine(cfg, B)
+    eng.reset([np.random.default_rng(j) for j in range(B)])
+    pool = _actions(B, cfg.n_robots, s)
+    return _best_rate(lambda n: eng.step(pool[n % len(pool)]), B * cfg.n_robots, s)
+
+
+def _batched(B: int, s: BenchSettings) -> float:
+    env = BatchedEnv(B, "paper")
+    env.reset(seed=s.seed)
+    pool = _actions(B, env.n_robots, s)
+    return _best_rate(lambda n: env.step(pool[n % len(pool)]), B * env.n_robots, s)
+
+
+def _sb3(B: int, s: BenchSettings) -> float | None:
+    try:
+        from training.vec_env import make_vec_env
+    except ImportError:
+        return None
+    venv = make_vec_env(B, "paper")
+    venv.seed(s.seed)
+    venv.reset()
+    pool = _actions(B, 4, s).reshape(-1, B * 4, 2).astype(np.float32)
+    return _best_rate(lambda n: venv.step(pool[n % len(pool)]), B * 4, s)
+
+
+def _baseline(B: int, s: BenchSettings) -> tuple[float | None, str]:
+    """Microseconds per batched step of ``baselines.make_policy("synchronous", env)`` on observations."""
+    try:
+        make_policy = importlib.import_module("baselines").make_policy
+    except (ImportError, AttributeError):
+        return None, "baselines.make_policy does not exist yet"
+    try:
+        env = BatchedEnv(B, "paper")
+        obs, infos = env.reset(seed=s.seed)
+        policy = make_policy("synchronous", env)
+        state = {"obs": obs, "infos": infos}
+
+        def step(n: int) -> None:
+            act = policy(state["obs"], state["infos"])
+            state["obs"], _, _, _, state["infos"] = env.step(act)
+
+        env_rate = _batched(B, s)  # the environment's own share, subtracted below
+        rate = _best_rate(step, 1.0, s)
+        return max(0.0, 1e6 / rate - 1e6 * B * env.n_robots / env_rate), ""
+    except Exception as exc:  # an interface this script does not know yet: report, do not guess
+        return None, f"baselines.make_policy exists but could not be driven: {type(exc).__name__}: {exc}"
+
+
+def _peak_mib(B: int) -> float:
+    """Peak numpy/Python heap of building an engine of ``B`` environments and stepping it 3 times [MiB]."""
+    gc.collect()
+    tracemalloc.start()
+    eng = Engine(make_config("paper"), B)
+    eng.reset([np.random.default_rng(j) for j in range(B)])
+    a = np.zeros((B, 4, 2))
+    for _ in range(3):
+        eng.step(a)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak / 2**20
+
+
+# --- reference simulators ----------------------------------------------------------------------
+def _mpe2(s: BenchSettings) -> float | None:
+    try:
+        from mpe2 import simple_spread_v3
+    except ImportError:
+        return None
+    env = simple_spread_v3.parallel_env(N=4, continuous_actions=True, max_cycles=25)
+    env.reset(seed=s.seed)
+    rng = np.random.default_rng(s.seed)
+    agents = list(env.possible_agents)
+    shape = env.action_space(agents[0]).shape
+    pool = [{a: rng.uniform(0, 1, shape).astype(np.float32) for a in agents} for _ in range(_POOL)]
+
+    def step(n: int) -> None:
+        if not env.agents:
+            env.reset()
+        env.step(pool[n % _POOL])
+
+    return _best_rate(step, 1.0, s)
+
+
+def _vmas(B: int, s: BenchSettings) -> float | None:
+    try:
+        import torch
+        import vmas
+        from vmas.scenarios.navigation import Scenario
+        from vmas.simulator.dynamics.diff_drive import DiffDrive
+    except ImportError:
+        return None
+
+    class DiffDriveNavigation(Scenario):
+        def make_world(self, batch_dim: int, device: Any, **kwargs: Any) -> Any:
+            world = super().make_world(batch_dim, device, **kwargs)
+            for agent in world.agents:
+                agent.dynamics = DiffDrive(world, integration="rk4")
+                agent.dynamics.agent = agent
+            return world
+
+    env = vmas.make_env(DiffDriveNavigation(), num_envs=B, device="cpu", continuous_actions=True, seed=s.seed)
+    env.reset()
+    gen = torch.Generator().manual_seed(s.seed)
+    pool = [[torch.rand((B, 2), generator=gen) * 2 - 1 for _ in env.agents] for _ in range(4)]
+    n_agents = len(env.agents)
+    return _best_rate(lambda n: env.step(pool[n % len(pool)]), B * n_agents, s)
+
+
+# --- driver --------------------------------------------------------------------------------------
+def run_benchmark(s: BenchSettings) -> Results:
+    """Run every measurement (with a progress bar when ``tqdm`` is installed)."""
+    res = Results(settings=asdict(s), machine=_machine())
+    tasks: list[tuple[str, Callable[[], None]]] = [
+        ("pettingzoo", lambda: setattr(res, "pettingzoo_env_steps_per_s", _pettingzoo(s)))
+    ]
+    if s.references:
+        tasks.append(("mpe2", lambda: setattr(res, "mpe2_env_steps_per_s", _mpe2(s))))
+    for B in s.sizes:
+        tasks.append((f"engine B={B}", lambda B=B: res.engine_robot_steps_per_s.__setitem__(B, _engine(B, s))))
+        tasks.append((f"batched B={B}", lambda B=B: res.batched_env_robot_steps_per_s.__setitem__(B, _batched(B, s))))
+        tasks.append((f"sb3 B={B}", lambda B=B: res.sb3_vecenv_slot_steps_per_s.__setitem__(B, _sb3(B, s))))
+        tasks.append((f"memory B={B}", lambda B=B: res.engine_peak_mib.__setitem__(B, _peak_mib(B))))
+        tasks.append((f"baseline B={B}", lambda B=B: _store_baseline(res, B, s)))
+        if s.references:
+            tasks.append((f"vmas B={B}", lambda B=B: res.vmas_robot_steps_per_s.__setitem__(B, _vmas(B, s))))
+    for _, task in _progress(tasks):
+        task()
+    if s.references and res.mpe2_env_steps_per_s is None:
+        res.notes["mpe2"] = "not installed (pip install mpe2)"
+    if s.references and all(v is None for v in res.vmas_robot_steps_per_s.values()):
+        res.notes["vmas"] = "not installed (pip install vmas)"
+    return res
+
+
+def _store_baseline(res: Results, B: int, s: BenchSettings) -> None:
+    value, note = _baseline(B, s)
+    res.baseline_us_per_step[B] = value
+    if note:
+        res.notes["baseline"] = note
+
+
+def _progress(tasks: list) -> Any:
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is in the dev and train extras
+        return tasks
+    bar = tqdm(tasks, desc="bench", unit="measurement", leave=False)
+    return ((bar.set_postfix_str(name) or name, t) for name, t in bar)
+
+
+def _machine() -> dict[str, Any]:
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "cpu_count": os.cpu_count(),
+        "processor": platform.processor() or platform.machine(),
+        "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+    }
+
+
+def _fmt(x: float | None, unit: str = "") -> str:
+    if x is None:
+        return "n/a"
+    return f"{x / 1e6:.2f} M{unit}" if x >= 1e6 else f"{x / 1e3:.1f} k{unit}" if x >= 1e3 else f"{x:.1f}{unit}"
+
+
+def format_table(res: Results) -> str:
+    """The results as one Markdown table (rates per second) plus the single-environment comparison."""
+    vm = res.notes.get("vmas", "n/a")
+    lines = [
+        "| B | engine robot-steps/s | BatchedEnv robot-steps/s | SB3 VecEnv slot-steps/s | "
+        "VMAS navigation (DiffDrive) robot-steps/s | engine / VMAS | engine peak MiB | baseline µs/step |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for B in res.settings["sizes"]:
+        eng, vmas_rate = res.engine_robot_steps_per_s.get(B), res.vmas_robot_steps_per_s.get(B)
+        ratio = f"{eng / vmas_rate:.1f}×" if eng and vmas_rate else "n/a"
+        base = res.baseline_us_per_step.get(B)
+        lines.append(
+            f"| {B} | {_fmt(eng)} | {_fmt(res.batched_env_robot_steps_per_s.get(B))} | "
+            f"{_fmt(res.sb3_vecenv_slot_steps_per_s.get(B))} | {_fmt(vmas_rate) if vmas_rate else vm} | {ratio} | "
+            f"{res.engine_peak_mib.get(B, float('nan')):.2f} | {'n/a' if base is None else f'{base:.0f}'} |"
+        )
+    pz, mpe = res.pettingzoo_env_steps_per_s, res.mpe2_env_steps_per_s
+    mpe_txt = _fmt(mpe) if mpe else res.notes.get("mpe2", "n/a")
+    ratio = f" ({pz / mpe:.2f}× MPE2)" if pz and mpe else ""
+    lines += [
+        "",
+        f"PettingZoo parallel_env (N=4, RK4): {_fmt(pz)} env-steps/s{ratio}; "
+        f"MPE2 simple_spread_v3 (N=4, continuous): {mpe_txt} env-steps/s",
+    ]
+    lines += [f"note ({k}): {v}" for k, v in res.notes.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> Results:
+    """Command line: ``python -m sync_formation_env.bench [--sizes 1 64 1024 8192] [--seconds 1] ...``."""
+    p = argparse.ArgumentParser(prog="python -m sync_formation_env.bench", description=__doc__.split("\n")[0])
+    d = BenchSettings()
+    p.add_argument("--sizes", type=int, nargs="+", default=list(d.sizes), help="batch sizes B")
+    p.add_argument("--seconds", type=float, default=d.seconds, help="length of one timed window [s]")
+    p.add_argument("--repeats", type=int, default=d.repeats, help="timed windows per measurement (best kept)")
+    p.add_argument("--json", default=d.json_path, help="output JSON path ('' to skip)")
+    p.add_argument("--no-references", action="store_true", help="skip MPE2 and VMAS")
+    p.add_argument("--seed", type=int, default=d.seed, help="seed of the random actions")
+    a = p.parse_args(argv)
+    s = BenchSettings(tuple(a.sizes), a.seconds, a.repeats, a.json, not a.no_references, a.seed)
+    res = run_benchmark(s)
+    print(format_table(res))
+    if s.json_path:
+        with open(s.json_path, "w") as f:
+            json.dump(asdict(res), f, indent=2)
+        print(f"wrote {s.json_path}")
+    return res
+
+
+if __name__ == "__main__":
+    main()
