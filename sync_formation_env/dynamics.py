@@ -72,11 +72,43 @@ def derivative(state: np.ndarray, v_dot: np.ndarray, w_dot: np.ndarray) -> np.nd
 
 
 def _step_rk4(state: np.ndarray, v_dot: np.ndarray, w_dot: np.ndarray, dt: float) -> np.ndarray:
-    k1 = derivative(state, v_dot, w_dot)
-    k2 = derivative(state + (0.5 * dt) * k1, v_dot, w_dot)
-    k3 = derivative(state + (0.5 * dt) * k2, v_dot, w_dot)
-    k4 = derivative(state + dt * k3, v_dot, w_dot)
-    return state + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """One classic RK4 step, written per state component.
+
+    Bit for bit the same numbers as ``state + dt/6·(k1 + 2 k2 + 2 k3 + k4)`` with the ``k`` from
+    :func:`derivative`: the stage values are formed with the same operations in the same order, but
+    only those that feed a derivative are computed (the stage positions never do, and ``v``, ``ω``
+    of stages 2 and 3 coincide), which saves most of the array traffic.
+    """
+    h = 0.5 * dt
+    theta, v, w = state[..., THETA], state[..., V], state[..., OMEGA]
+    v2 = v + h * v_dot  # speed of stages 2 and 3
+    w2 = w + h * w_dot  # yaw rate of stages 2 and 3
+    v4 = v + dt * v_dot
+    w4 = w + dt * w_dot
+    th2 = theta + h * w
+    th3 = theta + h * w2
+    th4 = theta + dt * w2
+    sixth = dt / 6.0
+    out = np.empty_like(state)
+    for comp, trig in ((X, np.cos), (Y, np.sin)):
+        acc = v * trig(theta)
+        acc += 2.0 * (v2 * trig(th2))
+        acc += 2.0 * (v2 * trig(th3))
+        acc += v4 * trig(th4)
+        acc *= sixth
+        np.add(state[..., comp], acc, out=out[..., comp])
+    acc = w + 2.0 * w2
+    acc += 2.0 * w2
+    acc += w4
+    acc *= sixth
+    np.add(theta, acc, out=out[..., THETA])
+    for comp, rate in ((V, v_dot), (OMEGA, w_dot)):
+        acc = rate + 2.0 * rate
+        acc += 2.0 * rate
+        acc += rate
+        acc *= sixth
+        np.add(state[..., comp], acc, out=out[..., comp])
+    return out
 
 
 def _step_euler(state: np.ndarray, v_dot: np.ndarray, w_dot: np.ndarray, dt: float) -> np.ndarray:

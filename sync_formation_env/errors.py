@@ -21,12 +21,31 @@ __all__ = ["FormationErrors", "compute_errors", "ring_next", "ring_prev"]
 
 def ring_next(x: np.ndarray) -> np.ndarray:
     """``x[:, (i + 1) mod N]`` along the robot axis (axis 1)."""
-    return np.roll(x, -1, axis=1)
+    out = np.empty_like(x)
+    out[:, :-1] = x[:, 1:]
+    out[:, -1] = x[:, 0]
+    return out
 
 
 def ring_prev(x: np.ndarray) -> np.ndarray:
     """``x[:, (i − 1) mod N]`` along the robot axis (axis 1)."""
-    return np.roll(x, 1, axis=1)
+    out = np.empty_like(x)
+    out[:, 1:] = x[:, :-1]
+    out[:, 0] = x[:, -1]
+    return out
+
+
+def _minus_next(x: np.ndarray) -> np.ndarray:
+    """``x[:, i] − x[:, (i + 1) mod N]`` for a contiguous ``(B, N, 2)`` array.
+
+    The flat array is shifted by one robot (fast, contiguous); the entries that wrapped into the next
+    environment are then overwritten with the ring's closing term.
+    """
+    out = np.empty_like(x)
+    flat, out_flat, k = x.reshape(-1), out.reshape(-1), x.shape[-1]
+    np.subtract(flat[:-k], flat[k:], out=out_flat[:-k])
+    np.subtract(x[:, -1], x[:, 0], out=out[:, -1])
+    return out
 
 
 class FormationErrors(NamedTuple):
@@ -49,11 +68,16 @@ def compute_errors(state: np.ndarray, targets: FormationTargets) -> FormationErr
     """
     theta = state[..., THETA]
     v = state[..., V]
-    q_dot = np.stack([v * np.cos(theta), v * np.sin(theta)], axis=-1)
-    e = targets.q - state[..., :2]
+    q_dot = np.empty(v.shape + (2,))
+    np.multiply(v, np.cos(theta), out=q_dot[..., 0])
+    np.multiply(v, np.sin(theta), out=q_dot[..., 1])
+    e = np.empty_like(q_dot)
+    np.subtract(targets.q[..., 0], state[..., 0], out=e[..., 0])
+    np.subtract(targets.q[..., 1], state[..., 1], out=e[..., 1])
     e_dot = targets.q_dot - q_dot
     ce = targets.c * e
-    ce_dot = targets.c_dot * e + targets.c * e_dot
-    sync = ce - ring_next(ce)
-    sync_dot = ce_dot - ring_next(ce_dot)
+    ce_dot = targets.c_dot * e
+    ce_dot += targets.c * e_dot
+    sync = _minus_next(ce)
+    sync_dot = _minus_next(ce_dot)
     return FormationErrors(e, e_dot, ce, ce_dot, sync, sync_dot, q_dot)

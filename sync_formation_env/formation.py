@@ -349,43 +349,93 @@ class FormationTargets(NamedTuple):
     axes: np.ndarray  #: (a(t), b(t)), shape (B, 2)
 
 
+_PHI_TERMS: dict[tuple[bytes, int], tuple[np.ndarray, np.ndarray]] = {}
+_PHI_TERMS_MAX = 16
+_TILE_FROM = 256  # B·N from which per-environment values are tiled rather than broadcast
+
+
+def _phi_terms(phi: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
+    """``log|(cos ϕ_i, sin ϕ_i)|`` and ``sign(cos ϕ_i, sin ϕ_i)``, tiled to ``(B, N, 2)`` (cached, read-only)."""
+    phi = np.asarray(phi, dtype=float)
+    key = (phi.tobytes(), batch)
+    hit = _PHI_TERMS.get(key)
+    if hit is None:
+        cs = np.stack([np.cos(phi), np.sin(phi)], axis=-1)  # (N, 2)
+        tiled = []
+        for x in (np.log(np.abs(cs)), np.sign(cs)):
+            x = np.ascontiguousarray(np.broadcast_to(x, (batch,) + cs.shape))
+            x.flags.writeable = False
+            tiled.append(x)
+        if len(_PHI_TERMS) >= _PHI_TERMS_MAX:
+            _PHI_TERMS.clear()
+        hit = _PHI_TERMS[key] = (tiled[0], tiled[1])
+    return hit
+
+
 def evaluate_formation(spec: FormationSpec, phi: np.ndarray, t: np.ndarray) -> FormationTargets:
     """Desired positions, their derivatives and the coupling parameters at times ``t``.
 
     :param spec: the formation.
     :param phi: parameter angles, shape ``(N,)``.
     :param t: times, shape ``(B,)`` [s].
+
+    For large batches every per-environment value is first tiled to a contiguous ``(B, N, 2)`` array,
+    so that the arithmetic runs over whole arrays (numpy is slow on broadcasts whose inner axis is
+    short); small batches broadcast instead. Both give the same numbers, bit for bit.
     """
     t = np.asarray(t, dtype=float)
-    cs = np.stack([np.cos(phi), np.sin(phi)], axis=-1)  # (N, 2)
-    log_abs = np.log(np.abs(cs))
-    sgn = np.sign(cs)
+    B, N = t.shape[0], np.shape(phi)[0]
+    tile = B * N >= _TILE_FROM
+    log_abs, sgn = _phi_terms(phi, B if tile else 1)
     m, md, mdd = spec.power.evaluate(t)
     a, ad, add = spec.a.evaluate(t)
     b, bd, bdd = spec.b.evaluate(t)
     qc, qcd, qcdd = spec.centre.evaluate(t)
 
-    mm = m[:, None, None]
-    mdm = md[:, None, None]
-    mddm = mdd[:, None, None]
-    mag = np.exp(mm * log_abs)  # |s|^m, (B, N, 2)
+    def per_env(x: np.ndarray) -> np.ndarray:  # (B,) -> (B, N, 2), or a broadcastable view for small B
+        x = np.asarray(x, dtype=float)
+        x = x if x.shape == (B,) else np.broadcast_to(x, (B,))
+        return np.repeat(x, 2 * N).reshape(B, N, 2) if tile else x[:, None, None]
+
+    def per_env_xy(x: np.ndarray) -> np.ndarray:  # (B, 2) -> (B, N, 2), or a broadcastable view
+        x = np.asarray(x, dtype=float)
+        x = (x if x.shape == (B, 2) else np.broadcast_to(x, (B, 2)))[:, None, :]
+        return np.repeat(x, N, axis=1) if tile else x
+
+    mag = np.exp(per_env(m) * log_abs)  # |s|^m
+    dlog = per_env(md) * log_abs  # d/dt log|g|
+    dlog_sq = dlog * dlog
+    mdd_log = per_env(mdd) * log_abs
     g = sgn * mag  # diag of A_i
-    dlog = mdm * log_abs  # d/dt log|g|
     g_d = g * dlog
-    g_dd = g * (dlog * dlog + mddm * log_abs)
+    g_dd = dlog_sq + mdd_log
+    g_dd *= g
 
-    ab = np.stack([a, b], axis=-1)[:, None, :]
-    ab_d = np.stack([ad, bd], axis=-1)[:, None, :]
-    ab_dd = np.stack([add, bdd], axis=-1)[:, None, :]
+    ab_flat = np.stack([a, b], axis=-1)
+    ab = per_env_xy(ab_flat)
+    ab_d = per_env_xy(np.stack([ad, bd], axis=-1))
+    ab_dd = per_env_xy(np.stack([add, bdd], axis=-1))
 
-    q = qc[:, None, :] + g * ab
-    q_dot = qcd[:, None, :] + g_d * ab + g * ab_d
-    q_ddot = qcdd[:, None, :] + g_dd * ab + 2.0 * g_d * ab_d + g * ab_dd
+    q = g * ab
+    q += per_env_xy(qc)
+    q_dot = g_d * ab
+    q_dot += per_env_xy(qcd)
+    q_dot += g * ab_d
+    q_ddot = g_dd * ab
+    q_ddot += per_env_xy(qcdd)
+    tmp = 2.0 * g_d
+    tmp *= ab_d
+    q_ddot += tmp
+    np.multiply(g, ab_dd, out=tmp)
+    q_ddot += tmp
 
     c = sgn / mag
-    c_dot = -c * dlog
-    c_ddot = c * (dlog * dlog - mddm * log_abs)
-    return FormationTargets(q, q_dot, q_ddot, c, c_dot, c_ddot, qc, m, md, ab[:, 0, :])
+    c_dot = -c
+    c_dot *= dlog
+    c_ddot = dlog_sq
+    c_ddot -= mdd_log
+    c_ddot *= c
+    return FormationTargets(q, q_dot, q_ddot, c, c_dot, c_ddot, qc, m, md, ab_flat)
 
 
 def shape_curve(

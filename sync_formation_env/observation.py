@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from .dynamics import OMEGA, THETA, V, X, Y
-from .errors import FormationErrors, ring_prev
+from .errors import FormationErrors
 from .formation import FormationTargets
 
 __all__ = [
@@ -117,33 +117,44 @@ def state_bounds(n_robots: int, power_bounds: tuple[float, float]) -> tuple[np.n
     return low, high
 
 
+def _ring_prev_into(dst: np.ndarray, src: np.ndarray) -> None:
+    """``dst[:, i] = src[:, i − 1 mod N]`` for contiguous ``(B, N)`` arrays (shift the flat array, fix the wrap)."""
+    dst.reshape(-1)[1:] = src.reshape(-1)[:-1]
+    dst[:, 0] = src[:, -1]
+
+
 def build_observation(
     state: np.ndarray, targets: FormationTargets, err: FormationErrors, time_fraction: np.ndarray
 ) -> np.ndarray:
-    """Per-robot observations, float32 of shape ``(B, N, OBS_DIM)``."""
+    """Per-robot observations, float32 of shape ``(B, N, OBS_DIM)``.
+
+    The values are computed in float64, one contiguous ``(B, N)`` row per entry, and rounded to
+    float32 in a single transposing copy at the end.
+    """
     B, N = state.shape[:2]
-    obs = np.empty((B, N, OBS_DIM), dtype=np.float64)
-    cos_t = np.cos(state[..., THETA])
-    sin_t = np.sin(state[..., THETA])
-    obs[..., 0] = state[..., V]
-    obs[..., 1] = state[..., OMEGA]
-    obs[..., 2] = cos_t
-    obs[..., 3] = sin_t
-    obs[..., 4:6] = to_body(err.e, cos_t, sin_t)
-    obs[..., 6:8] = to_body(err.e_dot, cos_t, sin_t)
-    obs[..., 8:10] = err.sync
-    obs[..., 10:12] = ring_prev(err.sync)
-    obs[..., 12:14] = err.sync_dot
-    obs[..., 14:16] = ring_prev(err.sync_dot)
-    obs[..., 16:18] = to_body(targets.q_dot, cos_t, sin_t)
-    obs[..., 18:20] = to_body(targets.q_ddot, cos_t, sin_t)
-    obs[..., 20:22] = targets.c
-    obs[..., 22:24] = targets.c_dot
-    obs[..., 24:26] = targets.c_ddot
-    obs[..., 26] = targets.power[:, None]
-    obs[..., 27] = targets.power_dot[:, None]
-    obs[..., 28] = time_fraction[:, None]
-    return obs.astype(np.float32)
+    rows = np.empty((OBS_DIM, B, N))
+    cos_t = np.cos(state[..., THETA], out=rows[2])
+    sin_t = np.sin(state[..., THETA], out=rows[3])
+    neg_sin = -sin_t
+    rows[0] = state[..., V]
+    rows[1] = state[..., OMEGA]
+    for col, vec in ((4, err.e), (6, err.e_dot), (16, targets.q_dot), (18, targets.q_ddot)):
+        vx, vy = vec[..., 0], vec[..., 1]  # to_body, row by row
+        fwd = np.multiply(cos_t, vx, out=rows[col])
+        fwd += sin_t * vy
+        lat = np.multiply(neg_sin, vx, out=rows[col + 1])
+        lat += cos_t * vy
+    for col, vec in ((8, err.sync), (12, err.sync_dot), (20, targets.c), (22, targets.c_dot), (24, targets.c_ddot)):
+        rows[col] = vec[..., 0]
+        rows[col + 1] = vec[..., 1]
+    for col in (8, 9, 12, 13):
+        _ring_prev_into(rows[col + 2], rows[col])
+    rows[26] = targets.power[:, None]
+    rows[27] = targets.power_dot[:, None]
+    rows[28] = np.asarray(time_fraction)[:, None]
+    obs = np.empty((B, N, OBS_DIM), dtype=np.float32)
+    obs[...] = rows.transpose(1, 2, 0)
+    return obs
 
 
 def build_state(

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .config import RewardWeights
-from .errors import FormationErrors, ring_prev
+from .errors import FormationErrors
 
 __all__ = ["RewardTerms", "compute_reward"]
 
@@ -23,10 +23,15 @@ class RewardTerms(NamedTuple):
 
 def compute_reward(err: FormationErrors, torque: np.ndarray, w: RewardWeights) -> RewardTerms:
     """``r_i = −(w_pos‖e_i‖² + w_sync·½(‖ε_i‖² + ‖ε_{i−1}‖²) + w_eff·½‖τ_i/τ_ref‖²)``."""
-    pos_sq = np.sum(err.e * err.e, axis=-1)
-    sync_sq = np.sum(err.sync * err.sync, axis=-1)
-    tau = torque / w.effort_reference_torque
+    e, eps = err.e, err.sync
+    pos_sq = e[..., 0] * e[..., 0] + e[..., 1] * e[..., 1]  # = np.sum(e * e, axis=-1), bit for bit, faster
+    sync_sq = eps[..., 0] * eps[..., 0] + eps[..., 1] * eps[..., 1]
+    tau_r = torque[..., 0] / w.effort_reference_torque
+    tau_l = torque[..., 1] / w.effort_reference_torque
     position = -w.position * pos_sq
-    sync = -w.sync * 0.5 * (sync_sq + ring_prev(sync_sq))
-    effort = -w.effort * 0.5 * np.sum(tau * tau, axis=-1)
+    pair = sync_sq.copy()  # ‖ε_i‖² + ‖ε_{i−1}‖²: shift the flat array by one robot, then fix the wrap
+    pair.reshape(-1)[1:] += sync_sq.reshape(-1)[:-1]
+    np.add(sync_sq[:, 0], sync_sq[:, -1], out=pair[:, 0])
+    sync = -w.sync * 0.5 * pair
+    effort = -w.effort * 0.5 * (tau_r * tau_r + tau_l * tau_l)
     return RewardTerms(position + sync + effort, position, sync, effort)
