@@ -90,11 +90,16 @@ def _step_rk4(state: np.ndarray, v_dot: np.ndarray, w_dot: np.ndarray, dt: float
     th4 = theta + dt * w2
     sixth = dt / 6.0
     out = np.empty_like(state)
+    tmp = np.empty_like(v2)
     for comp, trig in ((X, np.cos), (Y, np.sin)):
-        acc = v * trig(theta)
-        acc += 2.0 * (v2 * trig(th2))
-        acc += 2.0 * (v2 * trig(th3))
-        acc += v4 * trig(th4)
+        acc = trig(theta)
+        acc *= v  # k1
+        for vel, ang, weight in ((v2, th2, 2.0), (v2, th3, 2.0), (v4, th4, 1.0)):
+            trig(ang, out=tmp)
+            tmp *= vel
+            if weight != 1.0:
+                tmp *= weight
+            acc += tmp
         acc *= sixth
         np.add(state[..., comp], acc, out=out[..., comp])
     acc = w + 2.0 * w2

@@ -27,6 +27,18 @@ _REASON_ERROR, _REASON_NONFINITE = 1, 2
 _OBS_CLAMP = 1e6  # non-finite observation entries (only after a non-finite termination) are clamped to ±this
 
 
+def _finite_per_env(state: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """``(B,)``: whether each environment's state and observations are all finite.
+
+    Fast path: a finite sum of all entries proves that every entry is finite (a NaN or an infinity
+    makes the sum non-finite); only when it is not (a non-finite entry, or a finite overflow) are
+    the environments checked one by one.
+    """
+    if np.isfinite(np.add.reduce(state.reshape(-1))) and np.isfinite(np.add.reduce(obs.reshape(-1))):
+        return np.ones(state.shape[0], dtype=bool)
+    return np.all(np.isfinite(state), axis=(1, 2)) & np.all(np.isfinite(obs), axis=(1, 2))
+
+
 class StepResult(NamedTuple):
     """Everything one engine step produces. Shapes: ``(B, N, ...)`` per robot, ``(B,)`` per environment."""
 
@@ -169,8 +181,8 @@ class Engine:
         obs = build_observation(self.robot_state, targets, err, frac)
         terms = compute_reward(err, torque, cfg.reward)
 
-        finite = np.all(np.isfinite(self.robot_state), axis=(1, 2)) & np.all(np.isfinite(obs), axis=(1, 2))
-        err_norm = np.sqrt(np.sum(err.e * err.e, axis=-1))
+        finite = _finite_per_env(self.robot_state, obs)
+        err_norm = np.sqrt(err.e[..., 0] * err.e[..., 0] + err.e[..., 1] * err.e[..., 1])
         too_far = np.any(err_norm > cfg.max_position_error, axis=1)
         reason = np.zeros(self.batch_size, dtype=np.int64)
         reason[too_far] = _REASON_ERROR

@@ -128,22 +128,27 @@ def build_observation(
 ) -> np.ndarray:
     """Per-robot observations, float32 of shape ``(B, N, OBS_DIM)``.
 
-    The values are computed in float64, one contiguous ``(B, N)`` row per entry, and rounded to
-    float32 in a single transposing copy at the end.
+    The values are computed in float64 and rounded to float32 as they are stored, one contiguous
+    ``(B, N)`` row per entry; a single transposing copy puts them into the ``(B, N, OBS_DIM)`` layout.
     """
     B, N = state.shape[:2]
-    rows = np.empty((OBS_DIM, B, N))
-    cos_t = np.cos(state[..., THETA], out=rows[2])
-    sin_t = np.sin(state[..., THETA], out=rows[3])
+    rows = np.empty((OBS_DIM, B, N), dtype=np.float32)
+    cos_t = np.cos(state[..., THETA])
+    sin_t = np.sin(state[..., THETA])
     neg_sin = -sin_t
     rows[0] = state[..., V]
     rows[1] = state[..., OMEGA]
+    rows[2] = cos_t
+    rows[3] = sin_t
+    t1, t2 = np.empty((B, N)), np.empty((B, N))
     for col, vec in ((4, err.e), (6, err.e_dot), (16, targets.q_dot), (18, targets.q_ddot)):
         vx, vy = vec[..., 0], vec[..., 1]  # to_body, row by row
-        fwd = np.multiply(cos_t, vx, out=rows[col])
-        fwd += sin_t * vy
-        lat = np.multiply(neg_sin, vx, out=rows[col + 1])
-        lat += cos_t * vy
+        np.multiply(cos_t, vx, out=t1)
+        t1 += np.multiply(sin_t, vy, out=t2)
+        rows[col] = t1
+        np.multiply(neg_sin, vx, out=t1)
+        t1 += np.multiply(cos_t, vy, out=t2)
+        rows[col + 1] = t1
     for col, vec in ((8, err.sync), (12, err.sync_dot), (20, targets.c), (22, targets.c_dot), (24, targets.c_ddot)):
         rows[col] = vec[..., 0]
         rows[col + 1] = vec[..., 1]
