@@ -146,7 +146,7 @@ class SyncFormationEnv(ParallelEnv):
         batch = self._action_array(actions)
         res = self.engine.step(batch)
         obs, infos = self._obs_dict(res), self._info_dict(res)
-        rewards = {a: float(res.reward[0, i]) for i, a in enumerate(self.agents)}
+        rewards = dict(zip(self.agents, res.reward[0].tolist()))
         term, trunc = bool(res.terminated[0]), bool(res.truncated[0])
         terminations = {a: term for a in self.agents}
         truncations = {a: trunc for a in self.agents}
@@ -163,8 +163,16 @@ class SyncFormationEnv(ParallelEnv):
         extra = [a for a in actions if a not in self.agents]
         if missing or extra:
             raise ValueError(f"actions must hold exactly the live agents; missing {missing}, unexpected {extra}")
-        out = np.empty((1, self.config.n_robots, 2))
-        for a in self.agents:
+        n = self.config.n_robots
+        if len(self.agents) == n:  # fast path: one conversion and one check for the whole team
+            try:
+                out = np.array([actions[a] for a in self.possible_agents], dtype=np.float64)
+            except (TypeError, ValueError):
+                out = None
+            if out is not None and out.shape == (n, 2) and np.isfinite(out).all():
+                return out[None]
+        out = np.empty((1, n, 2))
+        for a in self.agents:  # slow path: find the offending agent and say what is wrong
             try:
                 x = np.asarray(actions[a], dtype=np.float64)
             except (TypeError, ValueError) as exc:
@@ -187,20 +195,27 @@ class SyncFormationEnv(ParallelEnv):
         s = self.engine.robot_state[0]
         reason = TERMINATION_REASONS[int(res.reason[0])]
         t = float(res.time[0])
+        # one copy per quantity for the whole team; each agent gets its row (not shared with the engine)
+        pose, vel = s[:, : THETA + 1].copy(), s[:, V : V + 2].copy()
+        torque, lagrange = res.torque[0].copy(), res.lagrange[0].copy()
+        e, sync, qd = res.errors.e[0].copy(), res.errors.sync[0].copy(), res.targets.q[0].copy()
+        r_pos = res.reward_terms.position[0].tolist()
+        r_sync = res.reward_terms.sync[0].tolist()
+        r_eff = res.reward_terms.effort[0].tolist()
         infos = {}
         for a in self.agents:
             i = self._agent_index[a]
             infos[a] = {
-                "pose": s[i, :3].copy(),
-                "velocity": s[i, V : V + 2].copy(),
-                "wheel_torque": res.torque[0, i].copy(),
-                "position_error": res.errors.e[0, i].copy(),
-                "sync_error": res.errors.sync[0, i].copy(),
-                "desired_position": res.targets.q[0, i].copy(),
-                "lagrange_multipliers": res.lagrange[0, i].copy(),
-                "reward_position": float(res.reward_terms.position[0, i]),
-                "reward_sync": float(res.reward_terms.sync[0, i]),
-                "reward_effort": float(res.reward_terms.effort[0, i]),
+                "pose": pose[i],
+                "velocity": vel[i],
+                "wheel_torque": torque[i],
+                "position_error": e[i],
+                "sync_error": sync[i],
+                "desired_position": qd[i],
+                "lagrange_multipliers": lagrange[i],
+                "reward_position": r_pos[i],
+                "reward_sync": r_sync[i],
+                "reward_effort": r_eff[i],
                 "time": t,
                 "termination_reason": reason,
             }
