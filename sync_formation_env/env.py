@@ -146,7 +146,7 @@ class SyncFormationEnv(ParallelEnv):
         batch = self._action_array(actions)
         res = self.engine.step(batch)
         obs, infos = self._obs_dict(res), self._info_dict(res)
-        rewards = dict(zip(self.agents, res.reward[0].tolist()))
+        rewards = dict(zip(self.agents, res.reward[0].tolist(), strict=True))
         term, trunc = bool(res.terminated[0]), bool(res.truncated[0])
         terminations = {a: term for a in self.agents}
         truncations = {a: trunc for a in self.agents}

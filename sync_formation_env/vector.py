@@ -96,6 +96,11 @@ def episode_seeds(seed: int | Sequence[int] | None, num_envs: int) -> list[int |
     return [int(s) for s in seeds]
 
 
+def _norm2(x: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis of length 2 (``np.linalg.norm(x, axis=-1)``, written out: faster)."""
+    return np.sqrt(x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1])
+
+
 @runtime_checkable
 class BatchedEnvLike(Protocol):
     """What a batched environment (or a wrapper around one) offers; see :class:`BatchedEnv`."""
@@ -169,6 +174,7 @@ class BatchedEnv:
         self._ep_sync_sum = np.zeros(shape)
         self._ep_err_max = np.zeros(shape)
         self._started = False
+        self._no_episode: dict[str, np.ndarray] | None = None
 
     # ------------------------------------------------------------------------------------------
     def reset(self, seed: int | Sequence[int] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -205,8 +211,7 @@ class BatchedEnv:
         res = self.engine.step(actions)
         state = self.engine.robot_state
         done = res.terminated | res.truncated
-        err_norm = np.sqrt(np.sum(res.errors.e * res.errors.e, axis=-1))
-        sync_norm = np.sqrt(np.sum(res.errors.sync * res.errors.sync, axis=-1))
+        err_norm, sync_norm = _norm2(res.errors.e), _norm2(res.errors.sync)
         self._ep_return += res.reward
         self._ep_err_sum += err_norm
         self._ep_sync_sum += sync_norm
@@ -232,12 +237,19 @@ class BatchedEnv:
     def _episode_stats(
         self, res: StepResult, ids: np.ndarray, err_norm: np.ndarray, sync_norm: np.ndarray
     ) -> dict[str, np.ndarray]:
+        if not ids.size:  # nothing finished: the same read-only zeros every step
+            if self._no_episode is None:
+                self._no_episode = self._episode_stats(res, np.zeros(1, dtype=np.int64), err_norm, sync_norm)
+                for v in self._no_episode.values():
+                    v[...] = 0
+                    v.flags.writeable = False
+            return self._no_episode
         B, N = self.num_envs, self.n_robots
         out = {k: np.zeros((B, N)) for k in EPISODE_KEYS if not k.startswith("team") and k != "length"}
         out["length"] = np.zeros(B, dtype=np.int64)
         out["termination_reason"] = np.zeros(B, dtype=np.int64)
         if ids.size:
-            length = self.engine.step_count[ids]
+            length = np.maximum(self.engine.step_count[ids], 1)
             out["length"][ids] = length
             out["return"][ids] = self._ep_return[ids]
             out["mean_position_error"][ids] = self._ep_err_sum[ids] / length[:, None]
