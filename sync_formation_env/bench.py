@@ -14,8 +14,10 @@ What it measures (the ``paper`` scenario: N = 4 robots, RK4, dt = 5 ms, no frame
 * peak memory of the engine at each ``B`` (``tracemalloc``: numpy's allocations, in MiB).
 
 Each number is the best of ``--repeats`` timed windows of ``--seconds`` each (the best, because other
-processes on a shared machine only ever slow a run down). Random actions are drawn beforehand, so
-their cost is not counted for any simulator.
+processes on a shared machine only ever slow a run down). The PettingZoo and MPE2 windows alternate,
+so that the ratio of the two is taken under the same load. VMAS runs last (torch's worker threads
+must not compete with the numpy measurements) and gets the better of torch's default thread count
+and one thread. Random actions are drawn beforehand, so their cost is not counted for any simulator.
 """
 
 from __future__ import annotations
@@ -57,8 +59,8 @@ class BenchSettings:
     """
 
     sizes: tuple[int, ...] = (1, 64, 1024, 8192)
-    seconds: float = 1.0
-    repeats: int = 3
+    seconds: float = 0.25
+    repeats: int = 8
     json_path: str = "bench_results.json"
     references: bool = True
     seed: int = 0
@@ -89,11 +91,13 @@ class Results:
     notes: dict[str, str] = field(default_factory=dict)
 
 
-def _best_rate(step: Callable[[int], None], units_per_call: float, s: BenchSettings) -> float:
-    """Best over ``repeats`` windows of calls per second × ``units_per_call``."""
+def _best_rate(
+    step: Callable[[int], None], units_per_call: float, s: BenchSettings, repeats: int | None = None
+) -> float:
+    """Best over ``repeats`` (default ``s.repeats``) windows of calls per second × ``units_per_call``."""
     step(0)  # warm-up
     best = 0.0
-    for _ in range(s.repeats):
+    for _ in range(s.repeats if repeats is None else repeats):
         gc.collect()
         n, t0 = 0, time.perf_counter()
         while True:
@@ -107,7 +111,8 @@ def _best_rate(step: Callable[[int], None], units_per_call: float, s: BenchSetti
 
 
 # --- this project ------------------------------------------------------------------------------
-def _pettingzoo(s: BenchSettings) -> float:
+def _pettingzoo(s: BenchSettings) -> Callable[[int], None]:
+    """A step function of the PettingZoo environment (random actions, reset at episode end)."""
     env = SyncFormationEnv("paper")
     env.reset(seed=s.seed)
     rng = np.random.default_rng(s.seed)
@@ -119,7 +124,7 @@ def _pettingzoo(s: BenchSettings) -> float:
             env.reset()
         env.step(pool_dicts[n % _POOL])
 
-    return _best_rate(step, 1.0, s)
+    return step
 
 
 def _actions(B: int, N: int, s: BenchSettings) -> np.ndarray:
@@ -191,7 +196,8 @@ def _peak_mib(B: int) -> float:
 
 
 # --- reference simulators ----------------------------------------------------------------------
-def _mpe2(s: BenchSettings) -> float | None:
+def _mpe2(s: BenchSettings) -> Callable[[int], None] | None:
+    """A step function of MPE2's simple_spread_v3 (N = 4, continuous), or ``None`` if not installed."""
     try:
         from mpe2 import simple_spread_v3
     except ImportError:
@@ -208,7 +214,7 @@ def _mpe2(s: BenchSettings) -> float | None:
             env.reset()
         env.step(pool[n % _POOL])
 
-    return _best_rate(step, 1.0, s)
+    return step
 
 
 def _vmas(B: int, s: BenchSettings) -> float | None:
@@ -233,25 +239,28 @@ def _vmas(B: int, s: BenchSettings) -> float | None:
     gen = torch.Generator().manual_seed(s.seed)
     pool = [[torch.rand((B, 2), generator=gen) * 2 - 1 for _ in env.agents] for _ in range(4)]
     n_agents = len(env.agents)
-    return _best_rate(lambda n: env.step(pool[n % len(pool)]), B * n_agents, s)
+    default_threads = torch.get_num_threads()
+    best = 0.0
+    for threads in sorted({default_threads, 1}):  # on a shared machine one thread can be much faster
+        torch.set_num_threads(threads)
+        best = max(best, _best_rate(lambda n: env.step(pool[n % len(pool)]), B * n_agents, s))
+    torch.set_num_threads(default_threads)
+    return best
 
 
 # --- driver --------------------------------------------------------------------------------------
 def run_benchmark(s: BenchSettings) -> Results:
     """Run every measurement (with a progress bar when ``tqdm`` is installed)."""
     res = Results(settings=asdict(s), machine=_machine())
-    tasks: list[tuple[str, Callable[[], None]]] = [
-        ("pettingzoo", lambda: setattr(res, "pettingzoo_env_steps_per_s", _pettingzoo(s)))
-    ]
-    if s.references:
-        tasks.append(("mpe2", lambda: setattr(res, "mpe2_env_steps_per_s", _mpe2(s))))
+    tasks: list[tuple[str, Callable[[], None]]] = [("pettingzoo vs mpe2", lambda: _single_env_pair(res, s))]
     for B in s.sizes:
         tasks.append((f"engine B={B}", lambda B=B: res.engine_robot_steps_per_s.__setitem__(B, _engine(B, s))))
         tasks.append((f"batched B={B}", lambda B=B: res.batched_env_robot_steps_per_s.__setitem__(B, _batched(B, s))))
         tasks.append((f"sb3 B={B}", lambda B=B: res.sb3_vecenv_slot_steps_per_s.__setitem__(B, _sb3(B, s))))
         tasks.append((f"memory B={B}", lambda B=B: res.engine_peak_mib.__setitem__(B, _peak_mib(B))))
         tasks.append((f"baseline B={B}", lambda B=B: _store_baseline(res, B, s)))
-        if s.references:
+    if s.references:  # last: torch's threads must not run beside the numpy measurements
+        for B in s.sizes:
             tasks.append((f"vmas B={B}", lambda B=B: res.vmas_robot_steps_per_s.__setitem__(B, _vmas(B, s))))
     for _, task in _progress(tasks):
         task()
@@ -260,6 +269,19 @@ def run_benchmark(s: BenchSettings) -> Results:
     if s.references and all(v is None for v in res.vmas_robot_steps_per_s.values()):
         res.notes["vmas"] = "not installed (pip install vmas)"
     return res
+
+
+def _single_env_pair(res: Results, s: BenchSettings) -> None:
+    """PettingZoo and MPE2 windows alternate, so that both see the same machine load."""
+    pz = _pettingzoo(s)
+    mpe = _mpe2(s) if s.references else None
+    best_pz, best_mpe = 0.0, 0.0
+    for _ in range(s.repeats):
+        best_pz = max(best_pz, _best_rate(pz, 1.0, s, repeats=1))
+        if mpe is not None:
+            best_mpe = max(best_mpe, _best_rate(mpe, 1.0, s, repeats=1))
+    res.pettingzoo_env_steps_per_s = best_pz
+    res.mpe2_env_steps_per_s = best_mpe if mpe is not None else None
 
 
 def _store_baseline(res: Results, B: int, s: BenchSettings) -> None:

@@ -1,0 +1,28 @@
+"""The benchmark script runs end to end and writes its JSON (a smoke test: no timing is asserted)."""
+
+import json
+
+import pytest
+
+from sync_formation_env import bench
+
+
+def test_bench_smoke(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    res = bench.main(
+        ["--sizes", "1", "3", "--seconds", "0.01", "--repeats", "1", "--no-references", "--json", str(out)]
+    )
+    data = json.loads(out.read_text())
+    assert set(data["engine_robot_steps_per_s"]) == {"1", "3"}
+    assert all(v > 0 for v in res.engine_robot_steps_per_s.values())
+    assert res.pettingzoo_env_steps_per_s > 0 and res.engine_peak_mib[3] > 0
+    assert "| 3 |" in capsys.readouterr().out
+
+
+def test_bench_settings_validation():
+    with pytest.raises(ValueError, match="sizes"):
+        bench.BenchSettings(sizes=(0,))
+    with pytest.raises(ValueError, match="seconds"):
+        bench.BenchSettings(seconds=0.0)
+    with pytest.raises(ValueError, match="repeats"):
+        bench.BenchSettings(repeats=0)
