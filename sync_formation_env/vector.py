@@ -64,6 +64,9 @@ __all__ = ["BatchedEnv", "BatchedEnvLike", "EPISODE_KEYS", "episode_seeds"]
 #:   ``team_mean_sync_error``, ``team_final_position_error``, ``team_final_sync_error`` ``(B,)`` [m] —
 #:   the robots' means of the per-robot values; ``team_max_position_error`` ``(B,)`` — their maximum;
 #: * ``termination_reason`` ``(B,)`` int — why it ended (0 ``""`` = truncation at the horizon).
+#:
+#: After a ``"non_finite_state"`` termination (only possible with unlimited torques) the error
+#: statistics of that one episode are NaN or inf; the next episode starts from zero again.
 EPISODE_KEYS = (
     "return", "length", "mean_position_error", "mean_sync_error", "max_position_error",
     "final_position_error", "final_sync_error", "team_return", "team_mean_position_error",

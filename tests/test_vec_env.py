@@ -78,6 +78,19 @@ def test_sb3_contract_pieces():
     np.testing.assert_allclose(infos[5]["episode"]["r"], venv.last_infos["episode"]["return"][1, 1])
 
 
+def test_spaces_and_dtypes_like_sb3s_env_checker():
+    venv = make_vec_env(3, scenario="asymmetric", horizon=0.05, **NOISY)
+    obs = venv.reset()
+    assert venv.observation_space.shape == (29,) and venv.action_space.shape == (2,)
+    assert obs.shape == (15, 29) and obs.dtype == np.float32
+    for _ in range(12):
+        assert all(venv.observation_space.contains(o) for o in obs)
+        acts = np.stack([venv.action_space.sample() for _ in range(venv.num_envs)])
+        obs, rew, dones, infos = venv.step(acts)
+        assert rew.shape == (15,) and rew.dtype == np.float32 and dones.dtype == bool
+        assert isinstance(infos, list) and len(infos) == 15 and all(isinstance(i, dict) for i in infos)
+
+
 def test_wrappers_and_evaluate_policy():
     venv = VecNormalize(VecMonitor(make_vec_env(2, horizon=0.05)), norm_reward=True)
     venv.seed(0)
