@@ -214,13 +214,14 @@ class BatchedEnv:
         res = self.engine.step(actions)
         state = self.engine.robot_state
         done = res.terminated | res.truncated
-        err_norm, sync_norm = _norm2(res.errors.e), _norm2(res.errors.sync)
-        self._ep_return += res.reward
-        self._ep_err_sum += err_norm
-        self._ep_sync_sum += sync_norm
-        np.maximum(self._ep_err_max, err_norm, out=self._ep_err_max)
         ids = np.flatnonzero(done)
-        episode = self._episode_stats(res, ids, err_norm, sync_norm)
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged episode's statistics may be inf/NaN
+            err_norm, sync_norm = _norm2(res.errors.e), _norm2(res.errors.sync)
+            self._ep_return += res.reward
+            self._ep_err_sum += err_norm
+            self._ep_sync_sum += sync_norm
+            np.maximum(self._ep_err_max, err_norm, out=self._ep_err_max)
+            episode = self._episode_stats(res, ids, err_norm, sync_norm)
         obs = res.obs
         if ids.size:
             state = state.copy()  # the reset below overwrites the finished environments' rows in place

@@ -152,3 +152,16 @@ def test_render_chosen_environment():
     env = parallel_env(render_mode="rgb_array", render_size=128, **NOISY)
     env.reset(seed=2)
     np.testing.assert_array_equal(frame, env.render())
+
+
+@pytest.mark.filterwarnings("error")
+def test_diverged_environment_is_reset_and_the_others_stay_finite():
+    env = BatchedEnv(2, action_mode="physical", torque_limit=float("inf"), max_position_error=float("inf"))
+    env.reset(seed=0)
+    a = np.zeros((2, 4, 2))
+    a[0] = 1e300  # env 0's state overflows at once
+    obs, rew, term, _, info = env.step(a)
+    assert term.tolist() == [True, False] and info["episode"]["termination_reason"].tolist() == [2, 0]
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+    obs, rew, term, _, info = env.step(np.zeros((2, 4, 2)))
+    assert not term.any() and np.all(np.isfinite(obs)) and np.all(np.isfinite(env._ep_err_sum))
