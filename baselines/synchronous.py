@@ -18,6 +18,17 @@ cannot produce ``f_i`` (only its component along the heading), so the force is *
   held near zero error. ``θ^d`` flips by π when the target is passed: with ``reverse=True`` (default)
   the robot faces the target with its back and drives backwards whenever the target lies behind it
   (switching with a hysteresis of ``reverse_hysteresis`` rad so that it does not chatter at 90°).
+* ``heading_scaled``: the paper's steering, but the push along the heading is the least-squares fit
+  of the demanded acceleration in the shape's *scaled* coordinates, where the coupling is defined:
+  with ``w = c_i a`` (``a = f_i/m``) and ``g = c_i h_i`` the scaled image of the heading,
+  ``v̇ = (g·w)/‖g‖²`` (``‖g‖ >= 1`` because ``|c| >= 1``, so this is never singular). The realised
+  scaled acceleration is then the *orthogonal* projection of ``w`` onto ``g``; ``heading`` applies
+  ``F = f_i·h_i``, whose scaled image ``c h hᵀ c⁻¹ w`` is an *oblique* projection. Why it matters:
+  the coupling acts on the scaled errors through the ring Laplacian ``L``; the realised coupling is
+  ``P L`` with ``P`` the block-diagonal projections. With orthogonal projections ``P L`` has the
+  eigenvalues of ``P L P`` (>= 0), so the coupling cannot destabilise; with the oblique ones it can
+  have eigenvalues with negative real part (on ``asymmetric`` down to −16 at m = 3), an instability
+  for every ``β > 0``.
 * ``heading_velocity``: the same force along the heading, but steering toward the velocity at which
   the law's sliding variable vanishes, ``c_i⁻¹ u_i`` (the direction the coupled law wants to move in,
   not the direction of the robot's own target); blended into yaw damping when that velocity is below
@@ -50,9 +61,9 @@ from sync_formation_env.observation import OBS_INDEX
 from .gains import SyncGains
 from .policy import action_bounds, check_obs, reset_ids
 
-__all__ = ["SynchronousController", "REALISATIONS", "WorldObs", "world_obs"]
+__all__ = ["SynchronousController", "REALISATIONS", "WorldObs", "forward_acceleration", "world_obs"]
 
-REALISATIONS = ("heading", "heading_velocity", "offaxle")
+REALISATIONS = ("heading", "heading_scaled", "heading_velocity", "offaxle")
 
 _I = OBS_INDEX
 _BODY_PAIRS = ("e_fwd", "e_dot_fwd", "qd_dot_fwd", "qd_ddot_fwd")  # consecutive (fwd, lat) pairs
@@ -60,6 +71,25 @@ _BODY_PAIRS = ("e_fwd", "e_dot_fwd", "qd_dot_fwd", "qd_ddot_fwd")  # consecutive
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def forward_acceleration(
+    a: np.ndarray, c: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray, scaled: bool
+) -> np.ndarray:
+    """The forward acceleration ``v̇`` [m/s²] with which a heading realisation pushes.
+
+    :param a: demanded world-frame acceleration ``f_i/m`` ``(B, N, 2)`` [m/s²].
+    :param c: diagonal of ``c_i`` ``(B, N, 2)``.
+    :param cos_t: ``cos θ_i`` ``(B, N)``; :param sin_t: ``sin θ_i`` ``(B, N)``.
+    :param scaled: ``False``: ``a·h`` (the paper's ``F = f·h``, least squares in metres);
+        ``True``: ``(g·c a)/‖g‖²`` with ``g = c h`` (least squares in the scaled coordinates
+        ``c_i e_i`` in which the coupling is defined; ``‖g‖ >= 1`` since ``|c| >= 1``).
+    :returns: ``(B, N)`` [m/s²].
+    """
+    if not scaled:
+        return a[..., 0] * cos_t + a[..., 1] * sin_t
+    gx, gy = c[..., 0] * cos_t, c[..., 1] * sin_t
+    return (gx * c[..., 0] * a[..., 0] + gy * c[..., 1] * a[..., 1]) / (gx * gx + gy * gy)
 
 
 class WorldObs:
@@ -111,6 +141,8 @@ class SynchronousController:
     :param reverse_hysteresis: [rad] hysteresis of the forward/reverse switch around ±90°, in [0, π/2).
     :param offaxle_distance: ``L`` [m] of the off-axle point (> 0).
     :param anti_windup: freeze the integral of a robot while its command saturates.
+    :param steering_feedforward: ``heading``, ``heading_scaled``: include ``θ̈^d`` and ``θ̇^d`` in the
+        steering law (the paper's computed torque); ``False`` steers with ``k_p wrap(θ^d − θ) − k_v ω``.
     """
 
     def __init__(
@@ -124,6 +156,7 @@ class SynchronousController:
         reverse_hysteresis: float = 0.2,
         offaxle_distance: float = 0.3,
         anti_windup: bool = True,
+        steering_feedforward: bool = True,
     ) -> None:
         if realisation not in REALISATIONS:
             raise ValueError(f"realisation must be one of {REALISATIONS}, got {realisation!r}")
@@ -147,6 +180,7 @@ class SynchronousController:
         self.reverse_hysteresis = float(reverse_hysteresis)
         self.offaxle_distance = float(offaxle_distance)
         self.anti_windup = bool(anti_windup)
+        self.steering_feedforward = bool(steering_feedforward)
         self.n_robots = config.n_robots
         self.dt = config.control_dt
         p = config.robot.broadcast(1, config.n_robots)
@@ -246,7 +280,7 @@ class SynchronousController:
 
     def _heading(self, w: WorldObs, a: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         g = self.gains
-        v_dot = a[..., 0] * w.cos + a[..., 1] * w.sin  # F / m along the heading
+        v_dot = forward_acceleration(a, w.c, w.cos, w.sin, scaled=self.realisation == "heading_scaled")
         if self.realisation == "heading_velocity":
             s2 = np.sum(vel * vel, axis=-1)
             blend = s2 / (s2 + self.velocity_hold**2)
@@ -255,6 +289,9 @@ class SynchronousController:
         e, e_dot = w.e, w.e_dot
         theta_d = self._facing(np.arctan2(e[..., 1], e[..., 0]), w.theta)
         e2 = e[..., 0] ** 2 + e[..., 1] ** 2
+        blend = e2 / (e2 + self.hold_radius**2)
+        if not self.steering_feedforward:
+            return v_dot, blend * g.k_p * _wrap(theta_d - w.theta) - g.k_v * w.omega
         safe = np.maximum(e2, 1e-12)
         theta_d_dot = (e[..., 0] * e_dot[..., 1] - e[..., 1] * e_dot[..., 0]) / safe
         # ë = q̈^d − q̈ with the robot's acceleration as commanded now: q̈ = v̇ h + v ω n
@@ -263,7 +300,6 @@ class SynchronousController:
         e_ddot_y = w.qd_ddot[..., 1] - (v_dot * w.sin + vw * w.cos)
         e_e_dot = e[..., 0] * e_dot[..., 0] + e[..., 1] * e_dot[..., 1]
         theta_d_ddot = (e[..., 0] * e_ddot_y - e[..., 1] * e_ddot_x - 2.0 * theta_d_dot * e_e_dot) / safe
-        blend = e2 / (e2 + self.hold_radius**2)
         steer = theta_d_ddot + g.k_v * theta_d_dot + g.k_p * _wrap(theta_d - w.theta)
         return v_dot, blend * steer - g.k_v * w.omega
 
