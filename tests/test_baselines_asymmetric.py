@@ -4,35 +4,14 @@ the scaled least-squares push (``heading_scaled``) changes."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from baselines import make_policy
+from baselines.coupling_analysis import realised_coupling_min_eigenvalue, startup_sync_lower_bound
 from baselines.metrics import episode_metrics
 from baselines.rollout import run_episodes
-from baselines.synchronous import forward_acceleration
 from sync_formation_env import make_config
 from sync_formation_env.formation import evaluate_formation
-
-
-def _realised_coupling_min_eig(c: np.ndarray, theta: np.ndarray, scaled: bool) -> float:
-    """Smallest real part of the eigenvalues of ``P (L ⊗ I₂)``.
-
-    ``P`` is block-diagonal: block i maps a demanded scaled acceleration ``w`` of robot i to the scaled
-    acceleration ``c_i h_i v̇`` that the push ``v̇ = forward_acceleration(c_i⁻¹ w)`` realises.
-    ``c``: ``(N, 2)``; ``theta``: ``(N,)`` headings.
-    """
-    n = c.shape[0]
-    cos_t, sin_t = np.cos(theta)[None], np.sin(theta)[None]
-    blocks = np.zeros((2 * n, 2 * n))
-    for k in range(2):
-        w = np.zeros((1, n, 2))
-        w[..., k] = 1.0
-        v_dot = forward_acceleration(w / c[None], c[None], cos_t, sin_t, scaled=scaled)[0]  # (N,)
-        realised = c * np.stack([np.cos(theta), np.sin(theta)], axis=-1) * v_dot[:, None]  # (N, 2)
-        for i in range(n):
-            blocks[2 * i : 2 * i + 2, 2 * i + k] = realised[i]
-    eye = np.eye(n)
-    laplacian = 2.0 * eye - np.roll(eye, 1, axis=0) - np.roll(eye, -1, axis=0)
-    return float(np.linalg.eigvals(blocks @ np.kron(laplacian, np.eye(2))).real.min())
 
 
 def test_scaled_push_cannot_turn_the_coupling_unstable_but_the_papers_can():
@@ -43,8 +22,8 @@ def test_scaled_push_cannot_turn_the_coupling_unstable_but_the_papers_can():
     world, scaled = [], []
     for _ in range(50):
         theta = rng.uniform(-np.pi, np.pi, cfg.n_robots)
-        world.append(_realised_coupling_min_eig(c, theta, scaled=False))
-        scaled.append(_realised_coupling_min_eig(c, theta, scaled=True))
+        world.append(realised_coupling_min_eigenvalue(c, theta, scaled=False))
+        scaled.append(realised_coupling_min_eigenvalue(c, theta, scaled=True))
     assert min(scaled) > -1e-9  # orthogonal projections: P L has the spectrum of P L P >= 0
     assert min(world) < -1.0  # oblique projections: eigenvalues in the left half-plane exist
 
@@ -70,3 +49,28 @@ def test_heading_scaled_converges_on_the_paper_scenario():
     cfg = make_config("paper")
     m = episode_metrics(run_episodes(cfg, make_policy("synchronous-heading_scaled-default", cfg), seeds=[0]))[0]
     assert m["final_position_error"] < 0.01 and m["final_sync_error"] < 0.01
+
+
+def test_no_controller_can_meet_a_third_of_uncoupled_heading_at_50_nm():
+    """The start-up bound (robots at rest, heading 0, targets moving sideways) exceeds ⅓ of the
+    measured uncoupled peak of the paper's realisation, and the measured runs respect the bound."""
+    cfg = make_config("asymmetric")
+    bound, robot, t = startup_sync_lower_bound(cfg)
+    assert robot == 0 and 0.0 < t < 0.3
+    alone = _metrics("uncoupled-heading-default")["peak_sync_error"]
+    assert bound > alone / 3.0
+    assert alone >= bound
+    assert _metrics("uncoupled-heading_scaled-default")["peak_sync_error"] >= bound
+    loose = startup_sync_lower_bound(make_config("asymmetric", torque_limit=200.0))[0]
+    assert loose < bound  # more torque, faster turns: a smaller bound
+
+
+def test_lower_bound_rejects_settings_it_does_not_cover():
+    with pytest.raises(ValueError, match="torque_limit"):
+        startup_sync_lower_bound(make_config("asymmetric", torque_limit=float("inf"), action_mode="physical"))
+    with pytest.raises(ValueError, match="noise"):
+        startup_sync_lower_bound(make_config("asymmetric", init_position_noise=0.1))
+    with pytest.raises(ValueError, match="initial_heading"):
+        startup_sync_lower_bound(make_config("asymmetric", initial_heading=0.3))
+    with pytest.raises(ValueError, match="c must be"):
+        realised_coupling_min_eigenvalue(np.ones((2, 2)), np.zeros(2), scaled=True)
