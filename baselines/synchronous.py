@@ -28,7 +28,9 @@ cannot produce ``f_i`` (only its component along the heading), so the force is *
   ``P L`` with ``P`` the block-diagonal projections. With orthogonal projections ``P L`` has the
   eigenvalues of ``P L P`` (>= 0), so the coupling cannot destabilise; with the oblique ones it can
   have eigenvalues with negative real part (on ``asymmetric`` down to −16 at m = 3), an instability
-  for every ``β > 0``.
+  for every ``β > 0``. ``steering_feedforward=False`` drops ``θ̇^d``, ``θ̈^d`` from the steering of both
+  target-facing realisations (``k_p wrap(θ^d − θ) − k_v ω``); with the scaled push and 50 N·m that
+  keeps the coupled ``asymmetric`` run bounded (:mod:`baselines.coupling_analysis`, README).
 * ``heading_velocity``: the same force along the heading, but steering toward the velocity at which
   the law's sliding variable vanishes, ``c_i⁻¹ u_i`` (the direction the coupled law wants to move in,
   not the direction of the robot's own target); blended into yaw damping when that velocity is below
