@@ -32,7 +32,7 @@ __all__ = [
     "register_policy_loader", "POLICY_LOADERS",
 ]  # fmt: skip
 
-DEFAULT_REALISATION = "heading"
+DEFAULT_REALISATION = "heading_scaled"
 DEFAULT_GAINS = "default"
 
 POLICY_NAMES: tuple[str, ...] = ("synchronous", "uncoupled", "zero", "random") + tuple(

@@ -143,22 +143,30 @@ class SynchronousController:
     :param reverse_hysteresis: [rad] hysteresis of the forward/reverse switch around ±90°, in [0, π/2).
     :param offaxle_distance: ``L`` [m] of the off-axle point (> 0).
     :param anti_windup: freeze the integral of a robot while its command saturates.
+    :param integral_leak: ``κ`` [1/s] (>= 0): the integral obeys ``İ_i = Δε_i − κ I_i``. Over the ring
+        ``Σ_i Δε_i = 0``, so without a leak ``Σ_i I_i`` is conserved — until anti-windup freezes some
+        robots and not their neighbours, or delayed/dropped messages make the two ends of a link see
+        different ε: then ``Σ_i I_i`` drifts and the team settles with a common offset
+        ``c_i e_i = −β Σ I / N ≠ 0``. The leak returns ``Σ_i I_i`` to zero (equilibrium
+        ``(I + (β/κ) L) x = 0`` has only ``x = 0``). Default 1 /s.
     :param steering_feedforward: ``heading``, ``heading_scaled``: include ``θ̈^d`` and ``θ̇^d`` in the
         steering law (the paper's computed torque); ``False`` steers with ``k_p wrap(θ^d − θ) − k_v ω``.
+        ``None`` (default): on for ``heading`` (the paper's law), off for the other realisations.
     """
 
     def __init__(
         self,
         config: EnvConfig,
         gains: SyncGains | None = None,
-        realisation: str = "heading",
+        realisation: str = "heading_scaled",
         reverse: bool = True,
         hold_radius: float = 0.02,
         velocity_hold: float = 0.05,
         reverse_hysteresis: float = 0.2,
         offaxle_distance: float = 0.3,
         anti_windup: bool = True,
-        steering_feedforward: bool = True,
+        integral_leak: float = 1.0,
+        steering_feedforward: bool | None = None,
     ) -> None:
         if realisation not in REALISATIONS:
             raise ValueError(f"realisation must be one of {REALISATIONS}, got {realisation!r}")
@@ -182,6 +190,13 @@ class SynchronousController:
         self.reverse_hysteresis = float(reverse_hysteresis)
         self.offaxle_distance = float(offaxle_distance)
         self.anti_windup = bool(anti_windup)
+        if not (isinstance(integral_leak, (int, float)) and math.isfinite(integral_leak) and integral_leak >= 0):
+            raise ValueError(f"integral_leak must be a finite number >= 0 1/s, got {integral_leak!r}")
+        if integral_leak * config.control_dt >= 1.0:
+            raise ValueError(f"integral_leak must be < 1/control_dt = {1 / config.control_dt:g} 1/s, got {integral_leak!r}")
+        self.integral_leak = float(integral_leak)
+        if steering_feedforward is None:
+            steering_feedforward = realisation == "heading"
         self.steering_feedforward = bool(steering_feedforward)
         self.n_robots = config.n_robots
         self.dt = config.control_dt
@@ -224,8 +239,10 @@ class SynchronousController:
         step = self.dt * d_sync
         if self.anti_windup:
             step = np.where(cut[..., None], 0.0, step)
-        self.integral = self.integral + step
-        return np.clip(torque / self._unit, self._low, self._high).astype(np.float32)
+        self.integral = (1.0 - self.integral_leak * self.dt) * self.integral + step
+        # finite even with an unlimited torque (a diverging state must not hand the env an inf)
+        big = float(np.finfo(np.float32).max)
+        return np.clip(torque / self._unit, max(self._low, -big), min(self._high, big)).astype(np.float32)
 
     # ------------------------------------------------------------------------------------------
     def law(self, w: WorldObs, e: np.ndarray, e_dot: np.ndarray, q_dot: np.ndarray) -> tuple[np.ndarray, ...]:

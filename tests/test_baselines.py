@@ -66,7 +66,7 @@ def _peak_sync(dt: float, horizon: float = 2.0) -> float:
         "paper", dt=dt, horizon=horizon, torque_limit=math.inf, action_mode="physical",
         max_position_error=math.inf, init_position_noise=0.01,
     )  # fmt: skip
-    pol = SynchronousController(cfg, GAIN_PRESETS["paper"])
+    pol = SynchronousController(cfg, GAIN_PRESETS["paper"], realisation="heading")  # the paper's law
     eng = Engine(cfg, 1)
     res = eng.reset([np.random.default_rng(0)])
     pol.reset(1)
