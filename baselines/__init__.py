@@ -2,12 +2,15 @@
 
 Named policies (:data:`POLICY_NAMES`):
 
-* ``synchronous`` — the controller with the default realisation (``heading``) and gains (``default``);
+* ``synchronous`` — the controller with the default realisation (``heading_scaled``, without steering
+  feed-forward), gains (``default``) and integral leak (1 /s);
 * ``uncoupled`` — the same with ``β = 0``, ``K_ε = 0`` (each robot tracks alone);
 * ``zero`` — zero torques; ``random`` — uniform random actions;
 * ``synchronous-<realisation>-<gains>`` and ``uncoupled-<realisation>-<gains>`` for every
   realisation in :data:`~baselines.synchronous.REALISATIONS` and gain preset in
-  :data:`~baselines.gains.GAIN_PRESETS`, e.g. ``synchronous-offaxle-paper``.
+  :data:`~baselines.gains.GAIN_PRESETS`, e.g. ``synchronous-heading-default`` (the paper's realisation,
+  with its feed-forward) or ``synchronous-offaxle-paper``; each keeps the realisation's own
+  feed-forward default and the integral leak unless passed explicitly.
 
 Model files: :func:`load_policy` accepts a path whose suffix has a loader registered with
 :func:`register_policy_loader` (the trainer registers ``.zip`` for its models).

@@ -2,7 +2,7 @@
 
 For robot i (world frame, diagonal gains applied per axis; ``Δε_i = ε_i − ε_{i−1}``)::
 
-    E_i = c_i e_i + β ∫ Δε_i dt                    (the controller's only state: the integral)
+    E_i = c_i e_i + β I_i,   İ_i = Δε_i − κ I_i    (the controller's only state: the leaky integral)
     u_i = c_i q̇_i^d + ċ_i e_i + β Δε_i + Λ E_i,    r_i = u_i − c_i q̇_i
     f_i = m c_i⁻¹ (u̇_i − ċ_i q̇_i) + K_r c_i⁻¹ r_i + c_i⁻¹ K_ε Δε_i
 
@@ -18,8 +18,10 @@ cannot produce ``f_i`` (only its component along the heading), so the force is *
   held near zero error. ``θ^d`` flips by π when the target is passed: with ``reverse=True`` (default)
   the robot faces the target with its back and drives backwards whenever the target lies behind it
   (switching with a hysteresis of ``reverse_hysteresis`` rad so that it does not chatter at 90°).
-* ``heading_scaled``: the paper's steering, but the push along the heading is the least-squares fit
-  of the demanded acceleration in the shape's *scaled* coordinates, where the coupling is defined:
+* ``heading_scaled`` (the default): the paper's steering law toward the same ``θ^d`` (by default
+  without its feed-forward ``θ̇^d``, ``θ̈^d``, see ``steering_feedforward``), but the push along the
+  heading is the least-squares fit of the demanded acceleration in the shape's *scaled* coordinates,
+  where the coupling is defined:
   with ``w = c_i a`` (``a = f_i/m``) and ``g = c_i h_i`` the scaled image of the heading,
   ``v̇ = (g·w)/‖g‖²`` (``‖g‖ >= 1`` because ``|c| >= 1``, so this is never singular). The realised
   scaled acceleration is then the *orthogonal* projection of ``w`` onto ``g``; ``heading`` applies
@@ -28,9 +30,10 @@ cannot produce ``f_i`` (only its component along the heading), so the force is *
   ``P L`` with ``P`` the block-diagonal projections. With orthogonal projections ``P L`` has the
   eigenvalues of ``P L P`` (>= 0), so the coupling cannot destabilise; with the oblique ones it can
   have eigenvalues with negative real part (on ``asymmetric`` down to −16 at m = 3), an instability
-  for every ``β > 0``. ``steering_feedforward=False`` drops ``θ̇^d``, ``θ̈^d`` from the steering of both
-  target-facing realisations (``k_p wrap(θ^d − θ) − k_v ω``); with the scaled push and 50 N·m that
-  keeps the coupled ``asymmetric`` run bounded (:mod:`baselines.coupling_analysis`, README).
+  for every ``β > 0``. ``steering_feedforward=False`` (the default for ``heading_scaled``) drops
+  ``θ̇^d``, ``θ̈^d`` from the steering of both target-facing realisations
+  (``k_p wrap(θ^d − θ) − k_v ω``); with the scaled push and 50 N·m that keeps the coupled
+  ``asymmetric`` run bounded (:mod:`baselines.coupling_analysis`, README).
 * ``heading_velocity``: the same force along the heading, but steering toward the velocity at which
   the law's sliding variable vanishes, ``c_i⁻¹ u_i`` (the direction the coupled law wants to move in,
   not the direction of the robot's own target); blended into yaw damping when that velocity is below
@@ -193,7 +196,9 @@ class SynchronousController:
         if not (isinstance(integral_leak, (int, float)) and math.isfinite(integral_leak) and integral_leak >= 0):
             raise ValueError(f"integral_leak must be a finite number >= 0 1/s, got {integral_leak!r}")
         if integral_leak * config.control_dt >= 1.0:
-            raise ValueError(f"integral_leak must be < 1/control_dt = {1 / config.control_dt:g} 1/s, got {integral_leak!r}")
+            raise ValueError(
+                f"integral_leak must be < 1/control_dt = {1 / config.control_dt:g} 1/s, got {integral_leak!r}"
+            )
         self.integral_leak = float(integral_leak)
         if steering_feedforward is None:
             steering_feedforward = realisation == "heading"
