@@ -1,0 +1,148 @@
+"""Training configuration: one frozen dataclass whose fields are the command-line flags."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES"]
+
+ALGOS = ("ppo", "sac")
+MODES = ("residual", "scratch")
+
+
+def _f(default: Any, help: str, **kw: Any) -> Any:
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda: default, metadata={"help": help, **kw})
+    return field(default=default, metadata={"help": help, **kw})
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every training option. ``python -m training.train --help`` lists them with their defaults."""
+
+    name: str = _f("", "run name; outputs go to <out_dir>/<name>/ (default: <algo>_<mode>_<scenario>_s<seed>)")
+    out_dir: str = _f("runs", "folder that holds the runs")
+    scenario: str = _f("mismatch", "environment scenario preset (sync_formation_env.scenario_names())")
+    algo: str = _f("ppo", "learning algorithm: ppo or sac")
+    mode: str = _f("residual", "residual: learn a correction on top of the synchronous controller; scratch: learn the torques")
+    base_policy: str = _f("synchronous", "the analytic policy under the residual (a baselines.make_policy name)")
+    alpha: float = _f(0.2, "residual scale: action = clip(a_base + alpha * a_res), a_res in [-1, 1]")
+    observe_base_action: bool = _f(True, "append the base action a_base (2 values) to the policy's observation (residual mode)")
+    seed: int = _f(0, "seed of the network initialisation and of the training environments")
+    total_timesteps: int = _f(2_000_000, "training budget in robot-steps (one slot = one robot of one environment)")
+    time_budget_s: float = _f(math.inf, "stop after this many seconds of wall-clock (inf: no limit)")
+    num_envs: int = _f(8, "parallel environments; the VecEnv has num_envs * n_robots slots (parameter sharing)")
+    torch_threads: int = _f(1, "torch CPU threads")
+    learning_rate: float = _f(3e-4, "optimizer learning rate")
+    gamma: float = _f(0.99, "discount factor")
+    net_arch: list = _f([64, 64], "hidden layer sizes of the actor and critic (e.g. --net-arch 64 64)")
+    log_std_init: float = _f(-1.0, "initial log std of the Gaussian policy (PPO); SAC learns it from the start")
+    n_steps: int = _f(128, "PPO: steps per slot per rollout")
+    batch_size: int = _f(2048, "PPO: minibatch size; SAC: batch size")
+    n_epochs: int = _f(5, "PPO: epochs per rollout")
+    gae_lambda: float = _f(0.95, "PPO: GAE lambda")
+    clip_range: float = _f(0.2, "PPO: clipping range")
+    ent_coef: float = _f(0.0, "PPO: entropy coefficient")
+    buffer_size: int = _f(300_000, "SAC: replay buffer size (transitions)")
+    learning_starts: int = _f(10_000, "SAC: transitions collected before learning starts")
+    gradient_steps: int = _f(4, "SAC: gradient steps per VecEnv step")
+    norm_obs: bool = _f(True, "normalise observations with running statistics (VecNormalize)")
+    norm_reward: bool = _f(True, "normalise rewards with running return statistics (VecNormalize)")
+    checkpoint_every: int = _f(250_000, "save a checkpoint every this many robot-steps (0: never)")
+    log_every: int = _f(20_000, "write a CSV row every this many robot-steps")
+    progress: bool = _f(True, "show a progress bar")
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if not (math.isfinite(self.alpha) and self.alpha > 0):
+            raise ValueError(f"alpha must be finite and > 0, got {self.alpha!r}")
+        for k in ("total_timesteps", "num_envs", "torch_threads", "n_steps", "batch_size", "n_epochs",
+                  "buffer_size", "gradient_steps", "log_every"):  # fmt: skip
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{k} must be an integer >= 1, got {v!r}")
+        for k in ("learning_starts", "checkpoint_every"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"{k} must be an integer >= 0, got {v!r}")
+        if not (self.time_budget_s > 0):
+            raise ValueError(f"time_budget_s must be > 0, got {self.time_budget_s!r}")
+        if not (0 < self.gamma <= 1) or not (0 < self.gae_lambda <= 1):
+            raise ValueError(f"gamma and gae_lambda must be in (0, 1], got {self.gamma}, {self.gae_lambda}")
+        if not (self.learning_rate > 0):
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if not self.net_arch or any(not isinstance(h, int) or h < 1 for h in self.net_arch):
+            raise ValueError(f"net_arch must be a non-empty list of positive integers, got {self.net_arch!r}")
+        if not self.name:
+            object.__setattr__(self, "name", f"{self.algo}_{self.mode}_{self.scenario}_s{self.seed}")
+
+    @property
+    def run_dir(self) -> Path:
+        return Path(self.out_dir) / self.name
+
+    def to_json(self) -> str:
+        d = dataclasses.asdict(self)
+        if math.isinf(d["time_budget_s"]):
+            d["time_budget_s"] = None
+        return json.dumps(d, indent=2)
+
+    @classmethod
+    def from_json(cls, text: str) -> TrainConfig:
+        d = json.loads(text)
+        if d.get("time_budget_s") is None:
+            d["time_budget_s"] = math.inf
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown training option(s) in config file: {sorted(unknown)}")
+        return cls(**d)
+
+
+def _str2bool(s: str) -> bool:
+    if s.lower() in ("1", "true", "yes", "on"):
+        return True
+    if s.lower() in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected a boolean (true/false), got {s!r}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m training.train",
+        description="Train PPO or SAC (stable-baselines3) on sync_formation_env with parameter sharing, "
+        "as a residual on top of the synchronous controller or from scratch.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    for f in dataclasses.fields(TrainConfig):
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        help_ = f.metadata["help"]
+        if isinstance(default, bool):
+            p.add_argument(flag, type=_str2bool, default=default, metavar="BOOL", help=help_)
+        elif isinstance(default, list):
+            p.add_argument(flag, type=int, nargs="+", default=default, help=help_)
+        elif f.name == "algo":
+            p.add_argument(flag, choices=ALGOS, default=default, help=help_)
+        elif f.name == "mode":
+            p.add_argument(flag, choices=MODES, default=default, help=help_)
+        else:
+            p.add_argument(flag, type=type(default), default=default, help=help_)
+    return p
+
+
+def parse_args(argv: list[str] | None = None) -> TrainConfig:
+    ns = build_parser().parse_args(argv)
+    try:
+        return TrainConfig(**vars(ns))
+    except ValueError as exc:
+        build_parser().error(str(exc))
+        raise  # pragma: no cover

@@ -1,0 +1,183 @@
+"""Train PPO or SAC on sync_formation_env with parameter sharing — residual or from scratch.
+
+    python -m training.train --scenario mismatch --mode residual --seed 0 --time-budget-s 900
+
+Every robot of every environment is one slot of the VecEnv (one policy shared by all robots). In
+``residual`` mode the policy outputs a correction ``a_res`` on top of the synchronous controller,
+``a = clip(a_base + alpha · a_res)``, and its last layer starts at zero, so training starts from the
+baseline. Outputs under ``<out_dir>/<name>/``: ``config.json`` (the exact configuration),
+``model.zip`` (final model), ``obs_rms.npz`` (observation normalisation), ``progress.csv``
+(learning curve), ``tb/`` (TensorBoard), ``checkpoints/``, ``summary.json``.
+
+Training environments are seeded with ``1_000_000 + 1000·seed + j``; evaluation uses other seeds.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecNormalize
+from tqdm.auto import tqdm
+
+from baselines import make_policy
+from baselines.residual import OBS_RMS_FILE
+from sync_formation_env.vector import BatchedEnv
+
+from .config import TrainConfig, parse_args
+from .residual_env import ResidualBatchedEnv
+from .vec_env import SyncFormationVecEnv
+
+__all__ = ["train", "make_training_env", "TrainingMonitor", "TRAIN_SEED_OFFSET", "CURVE_KEYS", "main"]
+
+TRAIN_SEED_OFFSET = 1_000_000
+#: learning-curve columns of progress.csv: means over the team episodes finished since the last row
+CURVE_KEYS = ("team_return", "team_mean_position_error", "team_mean_sync_error", "team_final_position_error")
+
+
+def make_training_env(cfg: TrainConfig) -> VecNormalize:
+    """The (normalised) SB3 VecEnv for ``cfg``: ``num_envs · N`` slots, residual or plain."""
+    batched = BatchedEnv(cfg.num_envs, cfg.scenario)
+    env: Any = batched
+    if cfg.mode == "residual":
+        env = ResidualBatchedEnv(batched, make_policy(cfg.base_policy, batched.config), cfg.alpha, cfg.observe_base_action)
+    venv = SyncFormationVecEnv(env)
+    venv.seed(TRAIN_SEED_OFFSET + 1000 * cfg.seed)
+    return VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
+
+
+def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
+    common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, seed=cfg.seed, device="cpu", verbose=0,
+                  tensorboard_log=str(cfg.run_dir / "tb"))  # fmt: skip
+    if cfg.algo == "ppo":
+        model = PPO(
+            "MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+            gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
+            policy_kwargs=dict(net_arch=dict(pi=list(cfg.net_arch), vf=list(cfg.net_arch)), log_std_init=cfg.log_std_init),
+            **common,
+        )  # fmt: skip
+        last = model.policy.action_net
+    else:
+        model = SAC(
+            "MlpPolicy", venv, buffer_size=cfg.buffer_size, learning_starts=cfg.learning_starts,
+            batch_size=cfg.batch_size, train_freq=1, gradient_steps=cfg.gradient_steps,
+            policy_kwargs=dict(net_arch=list(cfg.net_arch)), **common,
+        )  # fmt: skip
+        last = model.actor.mu
+        with torch.no_grad():  # start with a small exploration noise, like PPO's log_std_init
+            model.actor.log_std.weight.zero_()
+            model.actor.log_std.bias.fill_(cfg.log_std_init)
+    if cfg.mode == "residual":
+        with torch.no_grad():  # the residual starts at zero: training starts from the baseline
+            last.weight.zero_()
+            last.bias.zero_()
+    return model
+
+
+class TrainingMonitor(BaseCallback):
+    """Progress bar, time budget, CSV/TensorBoard learning curve and checkpoints."""
+
+    def __init__(self, cfg: TrainConfig, venv: VecNormalize, n_robots: int) -> None:
+        super().__init__()
+        self.cfg, self.venv, self.n_robots = cfg, venv, n_robots
+        self.t0 = time.time()
+        self.next_log = cfg.log_every
+        self.next_ckpt = cfg.checkpoint_every or math.inf
+        self.stats: list[dict[str, float]] = []
+        self.episodes = 0
+        self.pbar: Any = None
+        self.csv_file = (cfg.run_dir / "progress.csv").open("w", newline="")
+        self.csv = csv.writer(self.csv_file)
+        self.csv.writerow(["timesteps", "wall_s", "episodes", *CURVE_KEYS])
+
+    def _on_training_start(self) -> None:
+        if self.cfg.progress:
+            self.pbar = tqdm(total=self.cfg.total_timesteps, unit="step", desc=self.cfg.name, smoothing=0.05)
+
+    def _on_step(self) -> bool:
+        for k, info in enumerate(self.locals["infos"]):
+            if k % self.n_robots == 0 and "episode_stats" in info:  # one entry per finished team episode
+                self.stats.append(info["episode_stats"])
+                self.episodes += 1
+        if self.pbar is not None:
+            self.pbar.update(self.training_env.num_envs)
+        if self.num_timesteps >= self.next_log:
+            self._log_row()
+            self.next_log += self.cfg.log_every
+        if self.num_timesteps >= self.next_ckpt:
+            self._checkpoint()
+            self.next_ckpt += self.cfg.checkpoint_every
+        return time.time() - self.t0 < self.cfg.time_budget_s
+
+    def _log_row(self) -> None:
+        if not self.stats:
+            return
+        means = {k: float(np.mean([s[k] for s in self.stats])) for k in CURVE_KEYS}
+        for k, v in means.items():
+            self.logger.record(f"formation/{k}", v)
+        self.csv.writerow([self.num_timesteps, round(time.time() - self.t0, 2), self.episodes, *means.values()])
+        self.csv_file.flush()
+        self.stats.clear()
+
+    def _checkpoint(self) -> None:
+        d = self.cfg.run_dir / "checkpoints"
+        d.mkdir(exist_ok=True)
+        self.model.save(d / f"model_{self.num_timesteps}.zip")
+        save_obs_rms(self.venv, d / f"obs_rms_{self.num_timesteps}.npz")
+
+    def _on_training_end(self) -> None:
+        self._log_row()
+        self.csv_file.close()
+        if self.pbar is not None:
+            self.pbar.close()
+
+
+def save_obs_rms(venv: VecNormalize, path: Path) -> None:
+    """Write VecNormalize's observation statistics (what evaluation needs to normalise inputs)."""
+    if getattr(venv, "norm_obs", False):
+        rms = venv.obs_rms
+        np.savez(path, mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
+
+
+def train(cfg: TrainConfig) -> Path:
+    """Run one training; returns the run folder. Skips the work if ``model.zip`` is already there."""
+    run = cfg.run_dir
+    if (run / "model.zip").is_file() and (run / "config.json").is_file():
+        if TrainConfig.from_json((run / "config.json").read_text()) != cfg:
+            raise ValueError(f"{run} holds a finished run with a different configuration; choose another --name")
+        print(f"{run}: already trained, skipping")
+        return run
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "config.json").write_text(cfg.to_json())
+    torch.set_num_threads(cfg.torch_threads)
+    venv = make_training_env(cfg)
+    model = _make_model(cfg, venv)
+    monitor = TrainingMonitor(cfg, venv, venv.venv.n_robots)
+    t0 = time.time()
+    model.learn(total_timesteps=cfg.total_timesteps, callback=monitor, tb_log_name="tb", progress_bar=False)
+    wall = time.time() - t0
+    save_obs_rms(venv, run / OBS_RMS_FILE)
+    model.save(run / "model.zip")
+    summary = {"timesteps": int(model.num_timesteps), "wall_s": round(wall, 1), "episodes": monitor.episodes,
+               "stopped_by_time_budget": bool(model.num_timesteps < cfg.total_timesteps)}  # fmt: skip
+    (run / "summary.json").write_text(json.dumps(summary, indent=2))
+    venv.close()
+    return run
+
+
+def main(argv: list[str] | None = None) -> None:
+    cfg = parse_args(argv)
+    run = train(cfg)
+    print(f"model: {run / 'model.zip'}")
+
+
+if __name__ == "__main__":
+    main()
