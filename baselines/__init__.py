@@ -10,7 +10,8 @@ Named policies (:data:`POLICY_NAMES`):
   :data:`~baselines.gains.GAIN_PRESETS`, e.g. ``synchronous-offaxle-paper``.
 
 Model files: :func:`load_policy` accepts a path whose suffix has a loader registered with
-:func:`register_policy_loader` (the trainer registers ``.zip`` for its models).
+:func:`register_policy_loader`; ``.zip`` files trained by ``training.train`` are registered here
+(:func:`baselines.residual.load_model_policy`, which imports stable-baselines3 only when a model is loaded).
 """
 
 from __future__ import annotations
@@ -94,3 +95,12 @@ def load_policy(spec: str, config: EnvConfig, **kwargs: Any) -> Policy:
             raise ValueError(f"model file {spec!r} does not exist")
         return POLICY_LOADERS[suffix](spec, config)
     raise ValueError(f"unknown policy {spec!r}; named policies: {', '.join(POLICY_NAMES)}, or a model file path")
+
+
+def _load_sb3_model(path: str, config: EnvConfig) -> Policy:
+    from .residual import load_model_policy
+
+    return load_model_policy(path, config)
+
+
+register_policy_loader(".zip", _load_sb3_model)

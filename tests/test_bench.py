@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from sync_formation_env import bench
+from benchmarks import bench
 
 
 def test_bench_smoke(tmp_path, capsys):

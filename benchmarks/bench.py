@@ -1,4 +1,4 @@
-"""Speed benchmark: ``python -m sync_formation_env.bench`` prints one table and writes JSON.
+"""Speed benchmark: ``python -m benchmarks.bench`` prints one table and writes JSON.
 
 What it measures (the ``paper`` scenario: N = 4 robots, RK4, dt = 5 ms, no frame skip):
 
@@ -36,10 +36,10 @@ from typing import Any
 
 import numpy as np
 
-from .engine import Engine
-from .env import SyncFormationEnv
-from .scenarios import make_config
-from .vector import BatchedEnv
+from sync_formation_env.engine import Engine
+from sync_formation_env.env import SyncFormationEnv
+from sync_formation_env.scenarios import make_config
+from sync_formation_env.vector import BatchedEnv
 
 __all__ = ["BenchSettings", "run_benchmark", "main"]
 
@@ -159,26 +159,19 @@ def _sb3(B: int, s: BenchSettings) -> float | None:
 
 
 def _baseline(B: int, s: BenchSettings) -> tuple[float | None, str]:
-    """Microseconds per batched step of ``baselines.make_policy("synchronous", env)`` on observations."""
+    """Microseconds per batched call of ``baselines.make_policy("synchronous", config)`` (controller only)."""
     try:
         make_policy = importlib.import_module("baselines").make_policy
     except (ImportError, AttributeError):
-        return None, "baselines.make_policy does not exist yet"
-    try:
-        env = BatchedEnv(B, "paper")
-        obs, infos = env.reset(seed=s.seed)
-        policy = make_policy("synchronous", env)
-        state = {"obs": obs, "infos": infos}
-
-        def step(n: int) -> None:
-            act = policy(state["obs"], state["infos"])
-            state["obs"], _, _, _, state["infos"] = env.step(act)
-
-        env_rate = _batched(B, s)  # the environment's own share, subtracted below
-        rate = _best_rate(step, 1.0, s)
-        return max(0.0, 1e6 / rate - 1e6 * B * env.n_robots / env_rate), ""
-    except Exception as exc:  # an interface this script does not know yet: report, do not guess
-        return None, f"baselines.make_policy exists but could not be driven: {type(exc).__name__}: {exc}"
+        return None, "baselines is not importable"
+    env = BatchedEnv(B, "paper")
+    obs, _ = env.reset(seed=s.seed)
+    policy = make_policy("synchronous", env.config)
+    policy.reset(B)
+    for _ in range(200):  # observations from a real rollout, past the start-up transient
+        obs = env.step(policy(obs))[0]
+    rate = _best_rate(lambda n: policy(obs), 1.0, s)
+    return 1e6 / rate, ""
 
 
 def _peak_mib(B: int) -> float:
@@ -346,8 +339,8 @@ def format_table(res: Results) -> str:
 
 
 def main(argv: list[str] | None = None) -> Results:
-    """Command line: ``python -m sync_formation_env.bench [--sizes 1 64 1024 8192] [--seconds 1] ...``."""
-    p = argparse.ArgumentParser(prog="python -m sync_formation_env.bench", description=__doc__.split("\n")[0])
+    """Command line: ``python -m benchmarks.bench [--sizes 1 64 1024 8192] [--seconds 1] ...``."""
+    p = argparse.ArgumentParser(prog="python -m benchmarks.bench", description=__doc__.split("\n")[0])
     d = BenchSettings()
     p.add_argument("--sizes", type=int, nargs="+", default=list(d.sizes), help="batch sizes B")
     p.add_argument("--seconds", type=float, default=d.seconds, help="length of one timed window [s]")
