@@ -1,0 +1,96 @@
+"""Residual RL: the residual wrapper, the trainer (smoke runs) and trained-model evaluation."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from baselines import load_policy, make_policy  # noqa: E402
+from baselines.residual import compose_residual  # noqa: E402
+from baselines.rollout import run_episodes  # noqa: E402
+from sync_formation_env.vector import BatchedEnv  # noqa: E402
+from training.config import TrainConfig, build_parser, parse_args  # noqa: E402
+from training.residual_env import ResidualBatchedEnv  # noqa: E402
+from training.train import train  # noqa: E402
+
+
+def test_zero_residual_reproduces_the_baseline_exactly():
+    env = BatchedEnv(2, "mismatch", horizon=1.0)
+    res = ResidualBatchedEnv(env, make_policy("synchronous", env.config), alpha=0.3)
+    obs, info = res.reset(seed=[7, 8])
+    assert obs.shape == (2, 4, 31) and res.observation_space.contains(obs[0, 0])
+    errors = [info["position_error"].copy()]
+    for _ in range(env.config.max_steps - 1):
+        obs, *_, info = res.step(np.zeros((2, 4, 2)))
+        errors.append(info["position_error"].copy())
+    trace = run_episodes(env.config, make_policy("synchronous", env.config), [7, 8])
+    np.testing.assert_array_equal(np.array(errors), trace.position_error[: len(errors)])
+
+
+def test_residual_composition_clips_and_scales():
+    base = np.array([[[0.9, -0.2]]], dtype=np.float32)
+    out = compose_residual(base, np.array([[[1.0, 5.0]]]), alpha=0.25, low=-1.0, high=1.0)
+    np.testing.assert_allclose(out, [[[1.0, 0.05]]], atol=1e-7)
+
+
+def test_residual_resets_controller_state_on_auto_reset():
+    env = BatchedEnv(2, "paper", horizon=0.05)  # 10 steps
+    res = ResidualBatchedEnv(env, make_policy("synchronous", env.config), alpha=0.2)
+    res.reset(seed=0)
+    for _ in range(10):
+        *_, info = res.step(np.zeros((2, 4, 2)))
+    assert info["reset_mask"].all()
+    assert not np.any(res.base.integral)  # cleared for the new episodes, then one step of integration at zero error
+
+
+def test_train_config_validation_and_help():
+    with pytest.raises(ValueError, match="algo"):
+        TrainConfig(algo="dqn")
+    with pytest.raises(ValueError, match="alpha"):
+        TrainConfig(alpha=0.0)
+    with pytest.raises(SystemExit):
+        parse_args(["--num-envs", "0"])
+    helptext = build_parser().format_help()
+    for name in ("--alpha", "--time-budget-s", "--observe-base-action", "--mode", "--net-arch"):
+        assert name in helptext
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("mode", ["residual", "scratch"])
+def test_smoke_training_saves_a_loadable_model(tmp_path, algo, mode):
+    cfg = TrainConfig(
+        name=f"{algo}_{mode}", out_dir=str(tmp_path), scenario="mismatch", algo=algo, mode=mode,
+        total_timesteps=512, num_envs=2, n_steps=32, batch_size=64, learning_starts=64, buffer_size=2000,
+        gradient_steps=1, log_every=128, checkpoint_every=256, progress=False,
+    )  # fmt: skip
+    run = train(cfg)
+    for f in ("model.zip", "config.json", "obs_rms.npz", "progress.csv", "summary.json"):
+        assert (run / f).is_file(), f
+    assert TrainConfig.from_json((run / "config.json").read_text()) == cfg
+    assert json.loads((run / "summary.json").read_text())["timesteps"] >= 512
+    assert list((run / "checkpoints").glob("model_*.zip"))
+    env_cfg = BatchedEnv(1, "mismatch", horizon=0.2).config
+    policy = load_policy(str(run / "model.zip"), env_cfg)
+    trace = run_episodes(env_cfg, policy, [100])
+    assert trace.position_error.shape[0] == env_cfg.max_steps + 1 and np.isfinite(trace.position_error).all()
+    assert np.all(np.abs(trace.torque) <= env_cfg.torque_limit + 1e-9)
+
+
+def test_residual_model_starts_at_the_baseline(tmp_path):
+    """The residual network's last layer starts at zero: before learning, the policy is the baseline."""
+    cfg = TrainConfig(name="zero", out_dir=str(tmp_path), scenario="mismatch", total_timesteps=1, num_envs=1,
+                      n_steps=8, batch_size=8, n_epochs=1, learning_rate=1e-12, progress=False)  # fmt: skip
+    run = train(cfg)
+    env_cfg = BatchedEnv(1, "mismatch", horizon=0.5).config
+    learned = run_episodes(env_cfg, load_policy(str(run / "model.zip"), env_cfg), [3])
+    base = run_episodes(env_cfg, make_policy("synchronous", env_cfg), [3])
+    np.testing.assert_allclose(learned.position_error, base.position_error, atol=1e-6)
+
+
+def test_train_cli_help_runs():
+    out = subprocess.run([sys.executable, "-m", "training.train", "--help"], capture_output=True, text=True, check=True)
+    assert "residual" in out.stdout and "--total-timesteps" in out.stdout
