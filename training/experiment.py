@@ -62,7 +62,7 @@ def _train_all(args: argparse.Namespace, out: Path) -> None:
                 name = _run_name(args.algo, mode, sc, seed)
                 if not (out / name / "model.zip").is_file():
                     todo.append((name, sc, mode, seed))
-    print(f"training: {len(todo)} run(s) to do, {args.jobs} at a time, {args.time_budget_s:.0f} s each")
+    print(f"training: {len(todo)} run(s) to do, {args.jobs} at a time, {args.total_timesteps} robot-steps each")
     running: list[tuple[str, subprocess.Popen]] = []
     while todo or running:
         while todo and len(running) < args.jobs:
@@ -86,8 +86,10 @@ def _train_all(args: argparse.Namespace, out: Path) -> None:
 
 
 def _evaluate_all(args: argparse.Namespace, out: Path) -> dict[str, Any]:
-    results: dict[str, Any] = {"eval_seeds": args.eval_seeds, "algo": args.algo, "time_budget_s": args.time_budget_s,
-                               "training_seeds": args.seeds, "scenarios": {}}  # fmt: skip
+    results: dict[str, Any] = {"eval_seeds": args.eval_seeds, "algo": args.algo, "total_timesteps": args.total_timesteps,
+                               "training_seeds": args.seeds, "scenarios": {}, "train_wall_s": {}}  # fmt: skip
+    for path in sorted(out.glob("*/summary.json")):
+        results["train_wall_s"][path.parent.name] = json.loads(path.read_text())["wall_s"]
     for sc in args.scenarios:
         cfg = make_config(sc)
         entries: dict[str, Any] = {}
@@ -123,7 +125,7 @@ def _aggregate(groups: list[list[dict[str, float]]]) -> dict[str, Any]:
 def _write_table(results: dict[str, Any], out: Path) -> None:
     lines = [
         f"Algorithm {results['algo'].upper()}, {len(results['training_seeds'])} training seeds, "
-        f"{results['time_budget_s']:.0f} s of wall-clock each; {len(results['eval_seeds'])} held-out episode seeds. "
+        f"{results['total_timesteps']:,} robot-steps each; {len(results['eval_seeds'])} held-out episode seeds. "
         "Learned policies: mean ± 95% CI over training seeds; analytic policies: over episodes.",
         "",
         "| scenario | policy | RMS e [m] | RMS ε [m] | peak ε [m] | final e [m] | final ε [m] |",
@@ -182,11 +184,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES, help="residual and/or scratch")
     p.add_argument("--algo", default="ppo", choices=ALGOS, help="learning algorithm")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="training seeds")
-    p.add_argument("--time-budget-s", type=float, default=900.0, help="wall-clock budget per training run [s]")
-    p.add_argument("--total-timesteps", type=int, default=50_000_000, help="robot-step cap per run (the time budget usually binds)")
+    p.add_argument("--total-timesteps", type=int, default=2_500_000,
+                   help="training budget per run in robot-steps (the same for every mode, so runs compare fairly)")
+    p.add_argument("--time-budget-s", type=float, default=math.inf, help="optional wall-clock cap per run [s]")
     p.add_argument("--jobs", type=int, default=2, help="training runs in parallel (one CPU core each)")
     p.add_argument("--eval-seeds", type=parse_seeds, default=parse_seeds("100-109"), help="held-out episode seeds")
     p.add_argument("--skip-training", action="store_true", help="only evaluate existing models")
+    p.add_argument("--train-only", action="store_true", help="only train (evaluate later)")
     p.add_argument("train_args", nargs=argparse.REMAINDER, help="after '--': extra flags for training.train")
     args = p.parse_args(argv)
     if args.train_args and args.train_args[0] == "--":
@@ -194,12 +198,14 @@ def main(argv: list[str] | None = None) -> None:
     unknown = [s for s in args.scenarios if s not in scenario_names()]
     if unknown:
         p.error(f"unknown scenario(s) {unknown}; available: {', '.join(scenario_names())}")
-    if args.jobs < 1 or not args.time_budget_s > 0:
-        p.error("--jobs must be >= 1 and --time-budget-s > 0")
+    if args.jobs < 1 or not args.time_budget_s > 0 or args.total_timesteps < 1:
+        p.error("--jobs and --total-timesteps must be >= 1 and --time-budget-s > 0")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if not args.skip_training:
         _train_all(args, out)
+    if args.train_only:
+        return
     results = _evaluate_all(args, out)
     (out / "results.json").write_text(json.dumps(results, indent=2))
     _write_table(results, out)
