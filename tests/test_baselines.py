@@ -125,17 +125,22 @@ def test_unknown_policy_and_model_files_fail_clearly(tmp_path):
         make_policy("nope", cfg)
     with pytest.raises(ValueError, match="synchronous-heading-nope"):
         load_policy("synchronous-heading-nope", cfg)
-    model = tmp_path / "model.zip"
+    model = tmp_path / "model.mdl"
     model.write_bytes(b"")
-    with pytest.raises(ValueError, match="no loader for model files '.zip'"):
+    with pytest.raises(ValueError, match="no loader for model files '.mdl'"):
         load_policy(str(model), cfg)
-    register_policy_loader(".zip", lambda path, config: make_policy("zero", config))
+    register_policy_loader(".mdl", lambda path, config: make_policy("zero", config))
     try:
         assert isinstance(load_policy(str(model), cfg), baselines.policy.ZeroPolicy)
         with pytest.raises(ValueError, match="does not exist"):
-            load_policy(str(tmp_path / "missing.zip"), cfg)
+            load_policy(str(tmp_path / "missing.mdl"), cfg)
     finally:
-        baselines.POLICY_LOADERS.pop(".zip")
+        baselines.POLICY_LOADERS.pop(".mdl")
+    bare = tmp_path / "bare" / "model.zip"  # a .zip without the trainer's config.json beside it
+    bare.parent.mkdir()
+    bare.write_bytes(b"")
+    with pytest.raises(ValueError, match="no config.json beside it"):
+        load_policy(str(bare), cfg)
 
 
 def test_reset_clears_only_the_chosen_environments_and_resizes():

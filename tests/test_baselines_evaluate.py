@@ -55,7 +55,8 @@ def test_cli_smoke_run_writes_every_output(tmp_path):
 def test_cli_rejects_unknown_policy_scenario_and_seeds(tmp_path):
     for args, msg in (
         (("--policy", "nope"), "unknown policy 'nope'"),
-        (("--policy", "model.zip"), "no loader for model files"),
+        (("--policy", "model.pt"), "no loader for model files"),
+        (("--policy", "missing/model.zip"), "does not exist"),
         (("--scenario", "mars"), "unknown scenario"),
         (("--seeds", "0"), "--seeds"),
     ):
