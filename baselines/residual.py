@@ -112,7 +112,9 @@ def load_model_policy(path: str | Path, env_config: Any) -> ModelPolicy:
     try:
         from stable_baselines3 import PPO, SAC
     except ImportError as exc:  # pragma: no cover - depends on the extra
-        raise ImportError("loading a trained model needs stable-baselines3: pip install 'sync-formation-env[train]'") from exc
+        raise ImportError(
+            "loading a trained model needs stable-baselines3: pip install 'sync-formation-env[train]'"
+        ) from exc
     algo = {"ppo": PPO, "sac": SAC}[cfg["algo"]]
     model = algo.load(str(path), device="cpu")
 

@@ -30,10 +30,14 @@ class TrainConfig:
     out_dir: str = _f("runs", "folder that holds the runs")
     scenario: str = _f("mismatch", "environment scenario preset (sync_formation_env.scenario_names())")
     algo: str = _f("ppo", "learning algorithm: ppo or sac")
-    mode: str = _f("residual", "residual: learn a correction on top of the synchronous controller; scratch: learn the torques")
+    mode: str = _f(
+        "residual", "residual: learn a correction on top of the synchronous controller; scratch: learn the torques"
+    )
     base_policy: str = _f("synchronous", "the analytic policy under the residual (a baselines.make_policy name)")
     alpha: float = _f(0.2, "residual scale: action = clip(a_base + alpha * a_res), a_res in [-1, 1]")
-    observe_base_action: bool = _f(True, "append the base action a_base (2 values) to the policy's observation (residual mode)")
+    observe_base_action: bool = _f(
+        True, "append the base action a_base (2 values) to the policy's observation (residual mode)"
+    )
     seed: int = _f(0, "seed of the network initialisation and of the training environments")
     total_timesteps: int = _f(2_000_000, "training budget in robot-steps (one slot = one robot of one environment)")
     time_budget_s: float = _f(math.inf, "stop after this many seconds of wall-clock (inf: no limit)")

@@ -79,7 +79,11 @@ def _train_all(args: argparse.Namespace, out: Path) -> None:
             name, proc = item
             if proc.poll() is not None:
                 running.remove(item)
-                status = "done" if proc.returncode == 0 else f"FAILED (exit {proc.returncode}, see {out / name / 'train.log'})"
+                status = (
+                    "done"
+                    if proc.returncode == 0
+                    else f"FAILED (exit {proc.returncode}, see {out / name / 'train.log'})"
+                )
                 print(f"  {name}: {status}")
                 if proc.returncode != 0:
                     raise SystemExit(f"training run {name} failed")
@@ -184,8 +188,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES, help="residual and/or scratch")
     p.add_argument("--algo", default="ppo", choices=ALGOS, help="learning algorithm")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="training seeds")
-    p.add_argument("--total-timesteps", type=int, default=2_500_000,
-                   help="training budget per run in robot-steps (the same for every mode, so runs compare fairly)")
+    p.add_argument(
+        "--total-timesteps",
+        type=int,
+        default=2_500_000,
+        help="training budget per run in robot-steps (the same for every mode, so runs compare fairly)",
+    )
     p.add_argument("--time-budget-s", type=float, default=math.inf, help="optional wall-clock cap per run [s]")
     p.add_argument("--jobs", type=int, default=2, help="training runs in parallel (one CPU core each)")
     p.add_argument("--eval-seeds", type=parse_seeds, default=parse_seeds("100-109"), help="held-out episode seeds")

@@ -48,7 +48,9 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
     batched = BatchedEnv(cfg.num_envs, cfg.scenario)
     env: Any = batched
     if cfg.mode == "residual":
-        env = ResidualBatchedEnv(batched, make_policy(cfg.base_policy, batched.config), cfg.alpha, cfg.observe_base_action)
+        env = ResidualBatchedEnv(
+            batched, make_policy(cfg.base_policy, batched.config), cfg.alpha, cfg.observe_base_action
+        )
     venv = SyncFormationVecEnv(env)
     venv.seed(TRAIN_SEED_OFFSET + 1000 * cfg.seed)
     return VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
