@@ -29,7 +29,22 @@ import numpy as np
 
 from .rollout import Trace
 
-__all__ = ["METRIC_NAMES", "episode_metrics", "summarise"]
+__all__ = ["METRIC_NAMES", "episode_metrics", "summarise", "t_half_width"]
+
+#: two-sided 95% Student-t quantiles by degrees of freedom (larger df: the next smaller entry, conservative)
+_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228,
+        12: 2.179, 15: 2.131, 20: 2.086, 30: 2.042, 60: 2.000, 120: 1.980}  # fmt: skip
+
+
+def t_half_width(x: np.ndarray) -> float:
+    """Half-width of the 95% confidence interval of the mean of ``x`` (Student t; 0 for one value)."""
+    x = np.asarray(x, dtype=float)
+    if x.size < 2:
+        return 0.0
+    df = x.size - 1
+    t = _T95[max(k for k in _T95 if k <= df)]
+    return float(t * np.std(x, ddof=1) / math.sqrt(x.size))
+
 
 METRIC_NAMES = (
     "rms_position_error", "peak_position_error", "final_position_error",
@@ -82,7 +97,7 @@ def episode_metrics(trace: Trace, settle_tol: float = 0.05) -> list[dict[str, fl
 
 
 def summarise(episodes: list[dict[str, float]]) -> dict[str, dict[str, float]]:
-    """Mean, 95% half-width (``1.96·std/√n``, 0 for one seed) and count per metric over episodes.
+    """Mean, 95% half-width (Student t, ``t_{0.975, n−1}·std/√n``, 0 for one seed) and count per metric.
 
     NaN values (e.g. a settling time that never came) are left out of the mean; ``n`` counts the rest.
     """
@@ -93,6 +108,5 @@ def summarise(episodes: list[dict[str, float]]) -> dict[str, dict[str, float]]:
         if x.size == 0:
             out[name] = {"mean": math.nan, "ci95": math.nan, "n": 0}
             continue
-        half = 1.96 * float(np.std(x, ddof=1)) / math.sqrt(x.size) if x.size > 1 else 0.0
-        out[name] = {"mean": float(x.mean()), "ci95": half, "n": int(x.size)}
+        out[name] = {"mean": float(x.mean()), "ci95": t_half_width(x), "n": int(x.size)}
     return out

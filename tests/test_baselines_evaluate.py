@@ -105,4 +105,6 @@ def test_metrics_match_their_definitions():
     s = summarise([m, never])
     assert s["settling_time"]["n"] == 1 and s["peak_position_error"]["n"] == 2
     assert s["peak_position_error"]["mean"] == pytest.approx(0.35)
-    assert s["peak_position_error"]["ci95"] == pytest.approx(1.96 * np.std([0.4, 0.3], ddof=1) / math.sqrt(2))
+    assert s["peak_position_error"]["ci95"] == pytest.approx(
+        12.706 * np.std([0.4, 0.3], ddof=1) / math.sqrt(2)
+    )  # t, 1 df

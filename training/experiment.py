@@ -26,28 +26,15 @@ import numpy as np
 
 from baselines import load_policy
 from baselines.evaluate import parse_seeds
-from baselines.metrics import episode_metrics
+from baselines.metrics import episode_metrics, t_half_width
 from baselines.rollout import run_episodes
 from sync_formation_env.scenarios import make_config, scenario_names
 
 from .config import ALGOS, MODES
 
-__all__ = ["main", "t_half_width"]
+__all__ = ["main"]
 
-_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228,
-        15: 2.131, 20: 2.086, 30: 2.042}  # fmt: skip
 METRICS = ("rms_position_error", "rms_sync_error", "peak_sync_error", "final_position_error", "final_sync_error")
-
-
-def t_half_width(x: np.ndarray) -> float:
-    """Half-width of the 95% confidence interval of the mean (Student t; 0 for one value)."""
-    x = np.asarray(x, dtype=float)
-    n = x.size
-    if n < 2:
-        return 0.0
-    df = n - 1
-    t = _T95.get(df) or _T95[max(k for k in _T95 if k <= df)]
-    return float(t * np.std(x, ddof=1) / math.sqrt(n))
 
 
 def _run_name(algo: str, mode: str, scenario: str, seed: int) -> str:
