@@ -53,6 +53,7 @@ class TrainConfig:
     gae_lambda: float = _f(0.95, "PPO: GAE lambda")
     clip_range: float = _f(0.2, "PPO: clipping range")
     ent_coef: float = _f(0.0, "PPO: entropy coefficient")
+    target_kl: float = _f(math.inf, "PPO: stop a rollout's epochs early once the approximate KL exceeds this (inf: never)")
     buffer_size: int = _f(300_000, "SAC: replay buffer size (transitions)")
     learning_starts: int = _f(10_000, "SAC: transitions collected before learning starts")
     gradient_steps: int = _f(4, "SAC: gradient steps per VecEnv step")
@@ -82,6 +83,8 @@ class TrainConfig:
             raise ValueError(f"time_budget_s must be > 0, got {self.time_budget_s!r}")
         if not (0 < self.gamma <= 1) or not (0 < self.gae_lambda <= 1):
             raise ValueError(f"gamma and gae_lambda must be in (0, 1], got {self.gamma}, {self.gae_lambda}")
+        if not (self.target_kl > 0):
+            raise ValueError(f"target_kl must be > 0 (inf: off), got {self.target_kl!r}")
         if not (self.learning_rate > 0):
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
         if not self.net_arch or any(not isinstance(h, int) or h < 1 for h in self.net_arch):
@@ -95,15 +98,17 @@ class TrainConfig:
 
     def to_json(self) -> str:
         d = dataclasses.asdict(self)
-        if math.isinf(d["time_budget_s"]):
-            d["time_budget_s"] = None
+        for k in ("time_budget_s", "target_kl"):
+            if math.isinf(d[k]):
+                d[k] = None
         return json.dumps(d, indent=2)
 
     @classmethod
     def from_json(cls, text: str) -> TrainConfig:
         d = json.loads(text)
-        if d.get("time_budget_s") is None:
-            d["time_budget_s"] = math.inf
+        for k in ("time_budget_s", "target_kl"):
+            if d.get(k, None) is None:
+                d[k] = math.inf
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - known
         if unknown:
