@@ -1,0 +1,29 @@
+"""The trained residual model shipped in models/ loads through the evaluation's policy lookup and runs."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from baselines import load_policy  # noqa: E402
+from baselines.metrics import episode_metrics  # noqa: E402
+from baselines.residual import ModelPolicy  # noqa: E402
+from baselines.rollout import run_episodes  # noqa: E402
+from sync_formation_env import make_config  # noqa: E402
+
+MODEL = Path(__file__).resolve().parents[1] / "models" / "ppo_residual_mismatch" / "model.zip"
+
+
+def test_shipped_residual_model_runs_one_episode():
+    cfg = make_config("mismatch")
+    policy = load_policy(str(MODEL), cfg)
+    assert isinstance(policy, ModelPolicy) and policy.base is not None and policy.alpha == pytest.approx(0.2)
+    trace = run_episodes(cfg, policy, [100])
+    assert trace.valid.all() and not trace.terminated.any()  # ran to the 10 s horizon
+    assert np.isfinite(trace.position_error).all() and np.all(np.abs(trace.torque) <= cfg.torque_limit + 1e-9)
+    m = episode_metrics(trace)[0]
+    assert m["final_position_error"] < 0.1  # it still reaches the formation (the README reports the exact numbers)
+    again = run_episodes(cfg, load_policy(str(MODEL), cfg), [100])
+    np.testing.assert_array_equal(trace.position_error, again.position_error)  # deterministic
