@@ -53,7 +53,9 @@ class TrainConfig:
     gae_lambda: float = _f(0.95, "PPO: GAE lambda")
     clip_range: float = _f(0.2, "PPO: clipping range")
     ent_coef: float = _f(0.0, "PPO: entropy coefficient")
-    target_kl: float = _f(math.inf, "PPO: stop a rollout's epochs early once the approximate KL exceeds this (inf: never)")
+    target_kl: float = _f(
+        math.inf, "PPO: stop a rollout's epochs early once the approximate KL exceeds this (inf: never)"
+    )
     buffer_size: int = _f(300_000, "SAC: replay buffer size (transitions)")
     learning_starts: int = _f(10_000, "SAC: transitions collected before learning starts")
     gradient_steps: int = _f(4, "SAC: gradient steps per VecEnv step")
