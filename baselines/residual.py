@@ -49,7 +49,7 @@ class ModelPolicy:
     :param alpha: residual scale.
     :param observe_base_action: whether the model observes ``a_base``.
     :param action_low, action_high: the environment's action box.
-    :param action_scale: for models from scratch, env action = ``action_scale · a`` (the box half-width).
+    :param hold: residual models: a new residual every ``hold`` steps, held in between (as in training).
     """
 
     def __init__(
@@ -65,7 +65,13 @@ class ModelPolicy:
         observe_base_action: bool,
         action_low: float,
         action_high: float,
+        hold: int = 1,
     ) -> None:
+        if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
+            raise ValueError(f"hold must be an integer >= 1, got {hold!r}")
+        self.hold = hold
+        self._calls = np.zeros(0, dtype=np.int64)  # calls since each environment's reset
+        self._a_res = np.zeros((0, 0, 2))
         self._predict = predict
         self._mean, self._var, self._clip, self._eps = obs_mean, obs_var, clip_obs, epsilon
         self.base = base
@@ -76,6 +82,10 @@ class ModelPolicy:
     def reset(self, batch_size: int, env_ids: np.ndarray | None = None) -> None:
         if self.base is not None:
             self.base.reset(batch_size, env_ids)
+        if self._calls.shape[0] != batch_size or env_ids is None:
+            self._calls = np.zeros(batch_size, dtype=np.int64)
+        else:
+            self._calls[np.asarray(env_ids, dtype=np.int64)] = 0
 
     def _normalise(self, x: np.ndarray) -> np.ndarray:
         if self._mean is None:
@@ -89,7 +99,16 @@ class ModelPolicy:
             x = augment_observation(obs, a_base) if self.observe_base_action else obs.astype(np.float32)
         else:
             a_base, x = None, obs.astype(np.float32)
-        a = np.asarray(self._predict(self._normalise(x.reshape(B * N, -1)))).reshape(B, N, 2)
+        if self._calls.shape[0] != B:
+            self._calls = np.zeros(B, dtype=np.int64)
+        if self._a_res.shape[:2] != (B, N):
+            self._a_res = np.zeros((B, N, 2))
+        fresh = self._calls % self.hold == 0  # a new residual every `hold` steps of each environment
+        if fresh.any():
+            new = np.asarray(self._predict(self._normalise(x.reshape(B * N, -1)))).reshape(B, N, 2)
+            self._a_res[fresh] = new[fresh]
+        self._calls += 1
+        a = self._a_res
         if a_base is not None:
             return compose_residual(a_base, a, self.alpha, self.low, self.high)
         return np.clip(a * self.high, self.low, self.high).astype(np.float32)
@@ -145,4 +164,5 @@ def load_model_policy(path: str | Path, env_config: Any) -> ModelPolicy:
         observe_base_action=bool(cfg["observe_base_action"]),
         action_low=low,
         action_high=high,
+        hold=int(cfg.get("residual_hold", 1)) if cfg["mode"] == "residual" else 1,
     )

@@ -18,17 +18,34 @@ from training.residual_env import ResidualBatchedEnv  # noqa: E402
 from training.train import train  # noqa: E402
 
 
-def test_zero_residual_reproduces_the_baseline_exactly():
+@pytest.mark.parametrize("hold", [1, 5])
+def test_zero_residual_reproduces_the_baseline_exactly(hold):
     env = BatchedEnv(2, "mismatch", horizon=1.0)
-    res = ResidualBatchedEnv(env, make_policy("synchronous", env.config), alpha=0.3)
+    res = ResidualBatchedEnv(env, make_policy("synchronous", env.config), alpha=0.3, hold=hold)
     obs, info = res.reset(seed=[7, 8])
     assert obs.shape == (2, 4, 31) and res.observation_space.contains(obs[0, 0])
     errors = [info["position_error"].copy()]
-    for _ in range(env.config.max_steps - 1):
+    for _ in range(env.config.max_steps // hold - 1):
         obs, *_, info = res.step(np.zeros((2, 4, 2)))
         errors.append(info["position_error"].copy())
     trace = run_episodes(env.config, make_policy("synchronous", env.config), [7, 8])
-    np.testing.assert_array_equal(np.array(errors), trace.position_error[: len(errors)])
+    np.testing.assert_array_equal(np.array(errors), trace.position_error[: len(errors) * hold : hold])
+
+
+def test_held_residual_sums_rewards_over_the_held_steps():
+    plain = BatchedEnv(1, "paper", horizon=0.1)
+    held = ResidualBatchedEnv(BatchedEnv(1, "paper", horizon=0.1), make_policy("synchronous", plain.config), hold=4)
+    base = make_policy("synchronous", plain.config)
+    obs, _ = plain.reset(seed=3)
+    base.reset(1)
+    held.reset(seed=3)
+    a_res = np.full((1, 4, 2), 0.5)
+    total = np.zeros((1, 4))
+    for _ in range(4):
+        obs, r, *_ = plain.step(compose_residual(base(obs), a_res, 0.2, -1.0, 1.0))
+        total += r
+    _, r_held, *_ = held.step(a_res)
+    np.testing.assert_allclose(r_held, total)
 
 
 def test_residual_composition_clips_and_scales():

@@ -38,6 +38,7 @@ class TrainConfig:
     observe_base_action: bool = _f(
         True, "append the base action a_base (2 values) to the policy's observation (residual mode)"
     )
+    residual_hold: int = _f(1, "residual mode: hold each residual for this many control steps (the controller acts every step)")
     seed: int = _f(0, "seed of the network initialisation and of the training environments")
     total_timesteps: int = _f(2_000_000, "training budget in robot-steps (one slot = one robot of one environment)")
     time_budget_s: float = _f(math.inf, "stop after this many seconds of wall-clock (inf: no limit)")
@@ -72,7 +73,7 @@ class TrainConfig:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         if not (math.isfinite(self.alpha) and self.alpha > 0):
             raise ValueError(f"alpha must be finite and > 0, got {self.alpha!r}")
-        for k in ("total_timesteps", "num_envs", "torch_threads", "n_steps", "batch_size", "n_epochs",
+        for k in ("residual_hold", "total_timesteps", "num_envs", "torch_threads", "n_steps", "batch_size", "n_epochs",
                   "buffer_size", "gradient_steps", "log_every"):  # fmt: skip
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:

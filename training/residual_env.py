@@ -37,11 +37,19 @@ class ResidualBatchedEnv:
         ``__call__(obs (B, N, D)) -> (B, N, 2)``.
     :param alpha: residual scale in action units (> 0; 0.2 = a fifth of the torque limit).
     :param observe_base_action: append ``a_base`` to the observation.
+    :param hold: control steps per residual: one call of :meth:`step` holds ``a_res`` for ``hold``
+        environment steps (the controller still acts every step) and returns the summed rewards; it
+        stops early at an episode end. ``1``: a new residual every step.
     """
 
-    def __init__(self, env: BatchedEnvLike, base: Any, alpha: float = 0.2, observe_base_action: bool = True) -> None:
+    def __init__(
+        self, env: BatchedEnvLike, base: Any, alpha: float = 0.2, observe_base_action: bool = True, hold: int = 1
+    ) -> None:
         if not (np.isfinite(alpha) and alpha > 0):
             raise ValueError(f"alpha must be finite and > 0, got {alpha!r}")
+        if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
+            raise ValueError(f"hold must be an integer >= 1, got {hold!r}")
+        self.hold = hold
         self.env = env
         self.base = base
         self.alpha = float(alpha)
@@ -81,18 +89,23 @@ class ResidualBatchedEnv:
             raise ValueError(f"residual actions must have shape {(self.num_envs, self.n_robots, 2)}, got {r.shape}")
         if not np.all(np.isfinite(r)):
             raise ValueError("residual actions must be finite")
-        applied_base = self._a_base
-        action = compose_residual(applied_base, r, self.alpha, self._low, self._high)
-        obs, rewards, terminated, truncated, infos = self.env.step(action)
-        mask = np.asarray(infos["reset_mask"], dtype=bool)
-        if mask.any():
-            self.base.reset(self.num_envs, np.flatnonzero(mask))
-        self._a_base = np.asarray(self.base(obs), dtype=np.float32)
+        total = None
+        for _ in range(self.hold):
+            applied_base = self._a_base
+            action = compose_residual(applied_base, r, self.alpha, self._low, self._high)
+            obs, rewards, terminated, truncated, infos = self.env.step(action)
+            total = rewards.copy() if total is None else total + rewards
+            mask = np.asarray(infos["reset_mask"], dtype=bool)
+            if mask.any():
+                self.base.reset(self.num_envs, np.flatnonzero(mask))
+            self._a_base = np.asarray(self.base(obs), dtype=np.float32)
+            if mask.any():
+                break
         if "final_observation" in infos:
             infos["final_observation"] = self._observe(infos["final_observation"], applied_base)
         infos["base_action"] = applied_base
         infos["applied_action"] = action
-        return self._observe(obs, self._a_base), rewards, terminated, truncated, infos
+        return self._observe(obs, self._a_base), total, terminated, truncated, infos
 
     def render(self) -> np.ndarray | None:
         return self.env.render()

@@ -43,13 +43,18 @@ TRAIN_SEED_OFFSET = 1_000_000
 CURVE_KEYS = ("team_return", "team_mean_position_error", "team_mean_sync_error", "team_final_position_error")
 
 
+def _hold(cfg: TrainConfig) -> int:
+    """Environment steps per learner step (the residual hold; 1 from scratch)."""
+    return cfg.residual_hold if cfg.mode == "residual" else 1
+
+
 def make_training_env(cfg: TrainConfig) -> VecNormalize:
     """The (normalised) SB3 VecEnv for ``cfg``: ``num_envs · N`` slots, residual or plain."""
     batched = BatchedEnv(cfg.num_envs, cfg.scenario)
     env: Any = batched
     if cfg.mode == "residual":
         env = ResidualBatchedEnv(
-            batched, make_policy(cfg.base_policy, batched.config), cfg.alpha, cfg.observe_base_action
+            batched, make_policy(cfg.base_policy, batched.config), cfg.alpha, cfg.observe_base_action, cfg.residual_hold
         )
     venv = SyncFormationVecEnv(env)
     venv.seed(TRAIN_SEED_OFFSET + 1000 * cfg.seed)
@@ -103,7 +108,12 @@ class TrainingMonitor(BaseCallback):
 
     def _on_training_start(self) -> None:
         if self.cfg.progress:
-            self.pbar = tqdm(total=self.cfg.total_timesteps, unit="step", desc=self.cfg.name, smoothing=0.05)
+            self.pbar = tqdm(total=self.cfg.total_timesteps, unit="robot-step", desc=self.cfg.name, smoothing=0.05)
+
+    @property
+    def robot_steps(self) -> int:
+        """Robot-steps so far: learner steps × the residual hold (environment steps per learner step)."""
+        return self.num_timesteps * _hold(self.cfg)
 
     def _on_step(self) -> bool:
         for k, info in enumerate(self.locals["infos"]):
@@ -111,11 +121,11 @@ class TrainingMonitor(BaseCallback):
                 self.stats.append(info["episode_stats"])
                 self.episodes += 1
         if self.pbar is not None:
-            self.pbar.update(self.training_env.num_envs)
-        if self.num_timesteps >= self.next_log:
+            self.pbar.update(self.training_env.num_envs * _hold(self.cfg))
+        if self.robot_steps >= self.next_log:
             self._log_row()
             self.next_log += self.cfg.log_every
-        if self.num_timesteps >= self.next_ckpt:
+        if self.robot_steps >= self.next_ckpt:
             self._checkpoint()
             self.next_ckpt += self.cfg.checkpoint_every
         return time.time() - self.t0 < self.cfg.time_budget_s
@@ -126,15 +136,15 @@ class TrainingMonitor(BaseCallback):
         means = {k: float(np.mean([s[k] for s in self.stats])) for k in CURVE_KEYS}
         for k, v in means.items():
             self.logger.record(f"formation/{k}", v)
-        self.csv.writerow([self.num_timesteps, round(time.time() - self.t0, 2), self.episodes, *means.values()])
+        self.csv.writerow([self.robot_steps, round(time.time() - self.t0, 2), self.episodes, *means.values()])
         self.csv_file.flush()
         self.stats.clear()
 
     def _checkpoint(self) -> None:
         d = self.cfg.run_dir / "checkpoints"
         d.mkdir(exist_ok=True)
-        self.model.save(d / f"model_{self.num_timesteps}.zip")
-        save_obs_rms(self.venv, d / f"obs_rms_{self.num_timesteps}.npz")
+        self.model.save(d / f"model_{self.robot_steps}.zip")
+        save_obs_rms(self.venv, d / f"obs_rms_{self.robot_steps}.npz")
 
     def _on_training_end(self) -> None:
         self._log_row()
@@ -165,12 +175,13 @@ def train(cfg: TrainConfig) -> Path:
     model = _make_model(cfg, venv)
     monitor = TrainingMonitor(cfg, venv, venv.venv.n_robots)
     t0 = time.time()
-    model.learn(total_timesteps=cfg.total_timesteps, callback=monitor, tb_log_name="tb", progress_bar=False)
+    learner_steps = -(-cfg.total_timesteps // _hold(cfg))  # the budget stays in robot-steps whatever the hold
+    model.learn(total_timesteps=learner_steps, callback=monitor, tb_log_name="tb", progress_bar=False)
     wall = time.time() - t0
     save_obs_rms(venv, run / OBS_RMS_FILE)
     model.save(run / "model.zip")
-    summary = {"timesteps": int(model.num_timesteps), "wall_s": round(wall, 1), "episodes": monitor.episodes,
-               "stopped_by_time_budget": bool(model.num_timesteps < cfg.total_timesteps)}  # fmt: skip
+    summary = {"timesteps": int(model.num_timesteps) * _hold(cfg), "wall_s": round(wall, 1), "episodes": monitor.episodes,
+               "stopped_by_time_budget": bool(model.num_timesteps < learner_steps)}  # fmt: skip
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     venv.close()
     return run
