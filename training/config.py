@@ -38,7 +38,9 @@ class TrainConfig:
     observe_base_action: bool = _f(
         True, "append the base action a_base (2 values) to the policy's observation (residual mode)"
     )
-    residual_hold: int = _f(1, "residual mode: hold each residual for this many control steps (the controller acts every step)")
+    residual_hold: int = _f(
+        1, "residual mode: hold each residual for this many control steps (the controller acts every step)"
+    )
     seed: int = _f(0, "seed of the network initialisation and of the training environments")
     total_timesteps: int = _f(2_000_000, "training budget in robot-steps (one slot = one robot of one environment)")
     time_budget_s: float = _f(math.inf, "stop after this many seconds of wall-clock (inf: no limit)")
