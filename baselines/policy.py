@@ -30,7 +30,16 @@ class Policy(Protocol):
 
 
 def action_bounds(config: EnvConfig) -> tuple[float, float, float]:
-    """``(low, high, torque_per_unit)``: the action box and the N·m that one action unit stands for."""
+    """``(low, high, torque_per_unit)``: the action box and the N·m that one action unit stands for.
+
+    :raises ValueError: for the velocity interface — the analytic laws command wheel torques; evaluate
+        them on the torque interface of the same scenario (a task's ``reference_config``).
+    """
+    if config.action_interface != "torque":
+        raise ValueError(
+            f"this policy outputs wheel torques but the environment takes action_interface="
+            f"{config.action_interface!r}; run it with action_interface='torque' (a task's reference_config)"
+        )
     if config.action_mode == "normalized":
         return -1.0, 1.0, float(config.torque_limit)
     return -float(config.torque_limit), float(config.torque_limit), 1.0

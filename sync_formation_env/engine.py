@@ -25,11 +25,12 @@ from .errors import FormationErrors, compute_errors
 from .formation import FormationTargets, evaluate_formation
 from .observation import build_observation, build_state, observation_bounds, state_bounds
 from .randomization import RANDOMIZED_FIELDS, field_scales, sample_scales
-from .reward import RewardTerms, compute_reward
+from .reward import RewardTerms, compute_reward, termination_penalty
 from .sensing import MessageChannel, broadcast_of, measure
 from .slip import apply_lateral_motion, lateral_force
+from .velocity import velocity_loop_torque
 
-__all__ = ["Engine", "StepResult", "TERMINATION_REASONS"]
+__all__ = ["Engine", "StepResult", "TERMINATION_REASONS", "action_box"]
 
 #: ``StepResult.reason`` codes: index -> text reported in ``info["termination_reason"]``.
 TERMINATION_REASONS = ("", "position_error_bound", "non_finite_state")
@@ -47,6 +48,19 @@ def _finite_per_env(state: np.ndarray, obs: np.ndarray) -> np.ndarray:
     if np.isfinite(np.add.reduce(state.reshape(-1))) and np.isfinite(np.add.reduce(obs.reshape(-1))):
         return np.ones(state.shape[0], dtype=bool)
     return np.all(np.isfinite(state), axis=(1, 2)) & np.all(np.isfinite(obs), axis=(1, 2))
+
+
+def action_box(config: EnvConfig) -> tuple[float | np.ndarray, float | np.ndarray, float | np.ndarray]:
+    """``(low, high, scale)`` of the per-robot action: the action is clipped to ``[low, high]`` and
+    multiplied by ``scale`` to give wheel torques [N·m] or ``(v [m/s], ω [rad/s])`` commands."""
+    if config.action_interface == "velocity":
+        limits = np.array(config.velocity_loop.limits(config.robot))
+        if config.action_mode == "normalized":
+            return -np.ones(2), np.ones(2), limits
+        return -limits, limits, np.ones(2)
+    if config.action_mode == "normalized":
+        return -1.0, 1.0, config.torque_limit
+    return -config.torque_limit, config.torque_limit, 1.0
 
 
 class StepResult(NamedTuple):
@@ -87,10 +101,10 @@ class Engine:
         self.params = config.robot.broadcast(batch_size, config.n_robots)
         self.obs_low, self.obs_high = observation_bounds(config.formation.power.bounds())
         self.state_low, self.state_high = state_bounds(config.n_robots, config.formation.power.bounds())
-        if config.action_mode == "normalized":
-            self.action_low, self.action_high, self.action_scale = -1.0, 1.0, config.torque_limit
-        else:
-            self.action_low, self.action_high, self.action_scale = -config.torque_limit, config.torque_limit, 1.0
+        self.action_low, self.action_high, self.action_scale = action_box(config)
+        self._velocity = config.action_interface == "velocity"
+        #: the nominal robot parameters ``(B, N)`` the velocity loop's firmware works with
+        self.nominal_params = config.robot.broadcast(batch_size, config.n_robots) if self._velocity else None
         self.robot_state = np.zeros((batch_size, config.n_robots, dynamics.STATE_DIM))
         self.step_count = np.zeros(batch_size, dtype=np.int64)
         self._last: StepResult | None = None
@@ -199,12 +213,19 @@ class Engine:
         if self._last is None:
             raise RuntimeError("call reset() before step()")
         cfg = self.config
-        torque = dynamics.saturate(np.clip(a, self.action_low, self.action_high) * self.action_scale, cfg.torque_limit)
+        command = np.clip(a, self.action_low, self.action_high) * self.action_scale
         lagrange = None
         with np.errstate(over="ignore", invalid="ignore"):
             if self._perturbed:
-                torque, lagrange = self._integrate_perturbed(torque)
+                torque, lagrange = self._integrate_perturbed(command)
+            elif self._velocity:
+                state = self.robot_state
+                for _ in range(cfg.frame_skip):
+                    torque = self._wheel_torque(state, command)
+                    state = dynamics.integrate(state, torque, self.params, cfg.dt, 1, cfg.integrator)  # type: ignore[arg-type]
+                self.robot_state = state
             else:
+                torque = dynamics.saturate(command, cfg.torque_limit)
                 self.robot_state = dynamics.integrate(
                     self.robot_state,
                     torque,
@@ -217,19 +238,34 @@ class Engine:
         self._last = self._evaluate(torque, lagrange=lagrange)
         return self._last
 
+    def _wheel_torque(self, state: np.ndarray, command: np.ndarray) -> np.ndarray:
+        """The commanded wheel torques for one physics step: the (saturated) torque command itself, or
+        the inner velocity loop's output for a velocity command (:mod:`sync_formation_env.velocity`)."""
+        cfg = self.config
+        if not self._velocity:
+            return dynamics.saturate(command, cfg.torque_limit)
+        return velocity_loop_torque(
+            state,
+            command,
+            self.nominal_params,
+            cfg.velocity_loop.bandwidth,
+            cfg.torque_limit,  # type: ignore[arg-type]
+        )
+
     def _integrate_perturbed(self, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Physics steps with actuator dynamics, external pushes and/or slip; same integrator as the default path.
 
+        :param command: the clipped action in physical units (wheel torques, or ``(v, ω)`` commands).
         :returns: the wheel torques applied during the last physics step and the Lagrange multipliers.
         """
         cfg, p = self.config, self.params
-        command = self._actuator.delay(command)
+        command = self._actuator.delay(command if self._velocity else dynamics.saturate(command, cfg.torque_limit))
         state, u = self.robot_state, self.lateral_velocity
         mu = cfg.friction_coefficient
         slipping = np.zeros_like(self.slipping)
         t0 = self.time
         for s in range(cfg.frame_skip):
-            torque = self._actuator.lag(command)
+            torque = self._actuator.lag(self._wheel_torque(state, command) if self._velocity else command)
             total = torque
             f_lat = np.zeros_like(u)
             if cfg.disturbances:
@@ -306,7 +342,7 @@ class Engine:
             v_dot, w_dot = dynamics.accelerations(torque, self.params)
             lagrange = dynamics.lagrange_multipliers(self.robot_state, torque, v_dot, w_dot, self.params)
         obs = self._observe(targets, err, reset_ids)
-        terms = compute_reward(err, torque, cfg.reward)
+        terms = compute_reward(err, torque, cfg.reward, cfg.max_position_error)
 
         finite = _finite_per_env(self.robot_state, obs)
         if slip_u is not None:
@@ -322,6 +358,10 @@ class Engine:
             )
             terms = RewardTerms(*(np.nan_to_num(x, nan=0.0, posinf=0.0, neginf=-_OBS_CLAMP) for x in terms))
         terminated = reason != 0
+        if cfg.reward.termination_penalty and np.any(terminated):
+            pen = termination_penalty(cfg.reward, cfg.max_steps - self.step_count, terminated)
+            pen = np.repeat(pen[:, None], self.n_robots, axis=1)
+            terms = terms._replace(total=terms.total + pen, termination=pen)
         truncated = (self.step_count >= cfg.max_steps) & ~terminated
         return StepResult(obs, terms.total, terminated, truncated, reason, terms, torque, lagrange, targets, err, t)
 

@@ -109,7 +109,7 @@ class SyncFormationEnv(ParallelEnv):
             a: spaces.Box(self.engine.obs_low, self.engine.obs_high, (OBS_DIM,), np.float32)
             for a in self.possible_agents
         }
-        lo, hi = self.engine.action_low, self.engine.action_high
+        lo, hi = np.float32(self.engine.action_low), np.float32(self.engine.action_high)
         self._act_spaces = {a: spaces.Box(lo, hi, (2,), np.float32) for a in self.possible_agents}
         self.state_space = spaces.Box(self.engine.state_low, self.engine.state_high, dtype=np.float32)
         self._np_random: np.random.Generator | None = None

@@ -169,7 +169,9 @@ class BatchedEnv:
         self.engine = Engine(self.config, batch_size=num_envs)
         self._renderer = Renderer(self.config.formation, size=render_size) if render_mode else None
         self.observation_space = spaces.Box(self.engine.obs_low, self.engine.obs_high, (OBS_DIM,), np.float32)
-        self.action_space = spaces.Box(self.engine.action_low, self.engine.action_high, (2,), np.float32)
+        self.action_space = spaces.Box(
+            np.float32(self.engine.action_low), np.float32(self.engine.action_high), (2,), np.float32
+        )
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
         shape = (num_envs, self.n_robots)
         self._ep_return = np.zeros(shape)

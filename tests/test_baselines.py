@@ -96,7 +96,10 @@ def test_default_gains_are_inside_the_sampled_bound_at_the_default_step():
 
 @pytest.mark.parametrize("name", POLICY_NAMES)
 def test_every_named_policy_acts_in_the_action_box(name):
-    cfg = make_config("asymmetric", init_position_noise=0.2)
+    from baselines import VELOCITY_POLICY_NAMES
+
+    interface = "velocity" if name in VELOCITY_POLICY_NAMES else "torque"
+    cfg = make_config("asymmetric", init_position_noise=0.2, action_interface=interface)
     pol = make_policy(name, cfg)
     eng = Engine(cfg, 3)
     res = eng.reset([np.random.default_rng(i) for i in range(3)])
