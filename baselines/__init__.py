@@ -6,6 +6,8 @@ Named policies (:data:`POLICY_NAMES`):
   feed-forward), gains (``default``) and integral leak (1 /s);
 * ``uncoupled`` — the same with ``β = 0``, ``K_ε = 0`` (each robot tracks alone);
 * ``zero`` — zero torques; ``random`` — uniform random actions;
+* ``velocity_tracking`` — an uncoupled look-ahead law that commands ``(v, ω)``, for tasks with the
+  velocity interface (:mod:`baselines.velocity_law`);
 * ``synchronous-<realisation>-<gains>`` and ``uncoupled-<realisation>-<gains>`` for every
   realisation in :data:`~baselines.synchronous.REALISATIONS` and gain preset in
   :data:`~baselines.gains.GAIN_PRESETS`, e.g. ``synchronous-heading-default`` (the paper's realisation,
@@ -32,14 +34,17 @@ from .policy import Policy, RandomPolicy, ZeroPolicy
 from .synchronous import REALISATIONS, SynchronousController
 
 __all__ = [
-    "POLICY_NAMES", "Policy", "SyncGains", "SynchronousController", "make_policy", "load_policy",
+    "POLICY_NAMES", "VELOCITY_POLICY_NAMES", "Policy", "SyncGains", "SynchronousController", "make_policy", "load_policy",
     "register_policy_loader", "POLICY_LOADERS",
 ]  # fmt: skip
 
 DEFAULT_REALISATION = "heading_scaled"
 DEFAULT_GAINS = "default"
 
-POLICY_NAMES: tuple[str, ...] = ("synchronous", "uncoupled", "zero", "random") + tuple(
+#: named policies that command ``(v, ω)`` (they need ``action_interface="velocity"``); the others command torques
+VELOCITY_POLICY_NAMES: tuple[str, ...] = ("velocity_tracking",)
+
+POLICY_NAMES: tuple[str, ...] = ("synchronous", "uncoupled", "zero", "random", *VELOCITY_POLICY_NAMES) + tuple(
     f"{kind}-{real}-{gains}" for kind in ("synchronous", "uncoupled") for real in REALISATIONS for gains in GAIN_PRESETS
 )
 
@@ -65,6 +70,10 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
     """
     if name == "zero":
         return ZeroPolicy(config, **kwargs)
+    if name == "velocity_tracking":
+        from .velocity_law import VelocityTrackingPolicy
+
+        return VelocityTrackingPolicy(config, **kwargs)
     if name == "random":
         rng = kwargs.pop("rng", None)
         if kwargs:

@@ -28,7 +28,10 @@ class TrainConfig:
 
     name: str = _f("", "run name; outputs go to <out_dir>/<name>/ (default: <algo>_<mode>_<scenario>_s<seed>)")
     out_dir: str = _f("runs", "folder that holds the runs")
-    scenario: str = _f("mismatch", "environment scenario preset (sync_formation_env.scenario_names())")
+    scenario: str = _f(
+        "mismatch", "environment scenario preset (sync_formation_env.scenario_names()); unused with --task"
+    )
+    task: str = _f("", "a task id of sync_formation_env.tasks (e.g. paper-vel-50ms-v0); overrides --scenario")
     algo: str = _f("ppo", "learning algorithm: ppo or sac")
     mode: str = _f(
         "residual", "residual: learn a correction on top of the synchronous controller; scratch: learn the torques"
@@ -94,8 +97,26 @@ class TrainConfig:
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
         if not self.net_arch or any(not isinstance(h, int) or h < 1 for h in self.net_arch):
             raise ValueError(f"net_arch must be a non-empty list of positive integers, got {self.net_arch!r}")
+        self._check_task()
         if not self.name:
-            object.__setattr__(self, "name", f"{self.algo}_{self.mode}_{self.scenario}_s{self.seed}")
+            env_name = self.task or self.scenario
+            object.__setattr__(self, "name", f"{self.algo}_{self.mode}_{env_name}_s{self.seed}")
+
+    def _check_task(self) -> None:
+        """The task id exists, and residual mode has a torque task under it."""
+        if not self.task:
+            return
+        from sync_formation_env.tasks import make_task
+
+        try:
+            task = make_task(self.task)
+        except ValueError as exc:
+            raise ValueError(f"task: {exc}") from None
+        if self.mode == "residual" and task.config.action_interface != "torque":
+            raise ValueError(
+                f"residual mode needs a torque task (the analytic base law commands torques); {self.task!r} takes "
+                f"{task.config.action_interface} commands — use --mode scratch or a -torque- task"
+            )
 
     @property
     def run_dir(self) -> Path:

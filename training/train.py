@@ -50,7 +50,12 @@ def _hold(cfg: TrainConfig) -> int:
 
 def make_training_env(cfg: TrainConfig) -> VecNormalize:
     """The (normalised) SB3 VecEnv for ``cfg``: ``num_envs · N`` slots, residual or plain."""
-    batched = BatchedEnv(cfg.num_envs, cfg.scenario)
+    if cfg.task:
+        from sync_formation_env.tasks import make_task
+
+        batched = make_task(cfg.task).batched_env(cfg.num_envs)
+    else:
+        batched = BatchedEnv(cfg.num_envs, cfg.scenario)
     env: Any = batched
     if cfg.mode == "residual":
         env = ResidualBatchedEnv(

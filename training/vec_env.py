@@ -37,7 +37,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from sync_formation_env.engine import TERMINATION_REASONS
 from sync_formation_env.vector import EPISODE_KEYS, BatchedEnv, BatchedEnvLike
 
-__all__ = ["SyncFormationVecEnv", "make_vec_env"]
+__all__ = ["SyncFormationVecEnv", "make_vec_env", "make_task_vec_env"]
 
 
 class SyncFormationVecEnv(VecEnv):
@@ -192,3 +192,16 @@ def make_vec_env(num_envs: int, scenario: str | Any = "paper", **kwargs: Any) ->
     :param kwargs: ``render_mode``, ``render_env``, ``render_size`` and any ``EnvConfig`` field.
     """
     return SyncFormationVecEnv(BatchedEnv(num_envs, scenario, **kwargs))
+
+
+def make_task_vec_env(task: str | Any, num_envs: int, **kwargs: Any) -> SyncFormationVecEnv:
+    """The SB3 face of a task (:mod:`sync_formation_env.tasks`): ``num_envs · N`` slots.
+
+    :param task: a task id (``"paper-vel-50ms-v0"``) or a :class:`~sync_formation_env.tasks.Task`.
+    :param num_envs: number of environments ``B``.
+    :param kwargs: ``render_mode``, ``render_env``, ``render_size`` of the batched environment.
+    """
+    from sync_formation_env.tasks import Task, make_task
+
+    t = task if isinstance(task, Task) else make_task(task)
+    return SyncFormationVecEnv(t.batched_env(num_envs, **kwargs))

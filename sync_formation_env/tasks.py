@@ -1,0 +1,291 @@
+"""The task suite: versioned, fully specified RL tasks (``paper-vel-50ms-v0``, ...).
+
+A scenario preset (:mod:`sync_formation_env.scenarios`) says what the robots face; a **task** fixes
+everything else a learning result depends on — the control rate, the action interface, the horizon,
+the reward, the reset noise — and the seeds it is judged on. Its id spells the scenario, the
+interface and the control step: ``<scenario>-<torque|vel>-<control step>-v<version>``.
+
+| setting | value in every task |
+|---|---|
+| reward | :meth:`RewardWeights.bounded() <sync_formation_env.config.RewardWeights.bounded>`: bounded per step, termination penalty on (ending early never pays) |
+| horizon | the scenario's (10 s) |
+| reset noise | initial positions ±N(0, 5 cm), headings ±N(0, 0.05 rad), so that seeds differ |
+| error bound | 10 m (``max_position_error``), termination |
+| evaluation seeds | :data:`TEST_SEEDS` (32 episodes, used once, for the final table) |
+| validation seeds | :data:`VALIDATION_SEEDS` (16 episodes, for every choice: checkpoints, hyper-parameters) |
+| training seeds | ``1_000_000 + 1000·seed + j`` (``training.train``; disjoint from both sets above) |
+
+The **analytic references** (the synchronous controller and its ablations) command wheel torques
+at the physics rate, 5 ms. On a velocity task, or a torque task with a coarser step, they run on
+:meth:`Task.reference_config` — the same scenario, physics, reset noise and seeds, with torque actions
+every 5 ms — which is the "deployed" analytic law a learned policy is compared with. The metrics that
+rank policies (RMS position error, ...) are defined on the physical trajectories, not on the reward.
+
+Versioning follows PettingZoo: the version goes up when a default that can change learning results
+changes (dynamics, observation, reward, termination, episode length, the seed → initial-state
+mapping); old versions stay constructible by their full id. Opt-in keyword overrides do not bump
+it (and make the result a different, unranked configuration).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from .config import EnvConfig, RewardWeights
+from .scenarios import make_config
+
+__all__ = [
+    "Task",
+    "TaskSpec",
+    "TASKS",
+    "TEST_SEEDS",
+    "VALIDATION_SEEDS",
+    "make_task",
+    "register_task",
+    "task_ids",
+]
+
+#: held-out evaluation episodes of every task (the final table; never used for a choice)
+TEST_SEEDS: tuple[int, ...] = tuple(range(2_000_000, 2_000_032))
+#: validation episodes of every task (checkpoint and hyper-parameter selection)
+VALIDATION_SEEDS: tuple[int, ...] = tuple(range(3_000_000, 3_000_016))
+
+_RESET_NOISE = {"init_position_noise": 0.05, "init_heading_noise": 0.05}
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """The definition of one task version.
+
+    :param name: the id without its version, e.g. ``"paper-vel-50ms"``.
+    :param version: the version number (``-v<version>`` in the id).
+    :param scenario: the scenario preset it builds on.
+    :param action_interface: ``"torque"`` or ``"velocity"``.
+    :param control_dt: the policy's step [s], a multiple of the physics step.
+    :param description: one line for the task table.
+    :param settings: further :class:`EnvConfig` settings (reward, reset noise, scenario adjustments).
+    :param reference_settings: settings that differ on :meth:`Task.reference_config` (those counted in
+        control steps — impulses, message delays — restated for the 5 ms step).
+    :param test_seeds: episodes of the final evaluation.
+    :param validation_seeds: episodes for every choice made during development.
+    """
+
+    name: str
+    version: int
+    scenario: str
+    action_interface: str
+    control_dt: float
+    description: str
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    reference_settings: Mapping[str, Any] = field(default_factory=dict)
+    test_seeds: tuple[int, ...] = TEST_SEEDS
+    validation_seeds: tuple[int, ...] = VALIDATION_SEEDS
+
+    @property
+    def id(self) -> str:
+        """The versioned id, ``<name>-v<version>``."""
+        return f"{self.name}-v{self.version}"
+
+
+class Task:
+    """One task: its settings, its seeds and its three faces (PettingZoo, batched, and — in
+    :mod:`training.vec_env` — the SB3 VecEnv).
+
+    :param spec: the task definition.
+    :param overrides: opt-in :class:`EnvConfig` settings on top of the task's (the result is no
+        longer the ranked task; :attr:`overridden` says so).
+    """
+
+    def __init__(self, spec: TaskSpec, **overrides: Any) -> None:
+        self.spec = spec
+        self.overrides = dict(overrides)
+        self.config: EnvConfig = make_config(
+            spec.scenario,
+            **{
+                "action_interface": spec.action_interface,
+                "control_dt": spec.control_dt,
+                **spec.settings,
+                **overrides,
+            },
+        )
+
+    @property
+    def id(self) -> str:
+        return self.spec.id
+
+    @property
+    def overridden(self) -> bool:
+        """Whether keyword overrides changed the task's settings."""
+        return bool(self.overrides)
+
+    @property
+    def test_seeds(self) -> tuple[int, ...]:
+        return self.spec.test_seeds
+
+    @property
+    def validation_seeds(self) -> tuple[int, ...]:
+        return self.spec.validation_seeds
+
+    def reference_config(self) -> EnvConfig:
+        """The task's physics and seeds with torque actions every physics step: where the analytic laws run."""
+        fix = {k: v for k, v in self.spec.reference_settings.items() if k not in self.overrides}
+        return dataclasses.replace(self.config, action_interface="torque", frame_skip=1, **fix)
+
+    def parallel_env(self, **kwargs: Any) -> Any:
+        """The PettingZoo ``ParallelEnv`` of the task (``render_mode`` etc. as keywords)."""
+        from .env import SyncFormationEnv
+
+        return SyncFormationEnv(self.config, **kwargs)
+
+    def batched_env(self, num_envs: int, **kwargs: Any) -> Any:
+        """The :class:`~sync_formation_env.vector.BatchedEnv` of the task with ``num_envs`` environments."""
+        from .vector import BatchedEnv
+
+        return BatchedEnv(num_envs, self.config, **kwargs)
+
+    def __repr__(self) -> str:
+        extra = f", overrides={self.overrides}" if self.overrides else ""
+        return f"Task({self.id!r}{extra})"
+
+
+TASKS: dict[str, TaskSpec] = {}
+
+
+def register_task(spec: TaskSpec) -> TaskSpec:
+    """Add a task version to the registry; an id can be registered once."""
+    if spec.id in TASKS:
+        raise ValueError(f"task {spec.id!r} is already registered")
+    try:  # fail at registration, not at first use
+        Task(spec)
+    except ValueError as exc:
+        raise ValueError(f"task {spec.id!r} is invalid: {exc}") from None
+    TASKS[spec.id] = spec
+    return spec
+
+
+def task_ids(*, latest_only: bool = True) -> tuple[str, ...]:
+    """The registered ids (by default only the newest version of each name)."""
+    if not latest_only:
+        return tuple(TASKS)
+    newest: dict[str, TaskSpec] = {}
+    for spec in TASKS.values():
+        if spec.name not in newest or spec.version > newest[spec.name].version:
+            newest[spec.name] = spec
+    return tuple(s.id for s in newest.values())
+
+
+def make_task(task_id: str, **overrides: Any) -> Task:
+    """The task ``task_id`` (``"paper-vel-50ms-v0"``; without ``-v<k>`` the newest version).
+
+    :param overrides: opt-in :class:`EnvConfig` settings (``render_mode`` is not one: pass it to the faces).
+    :raises ValueError: unknown id, with the registered ones.
+    """
+    if not isinstance(task_id, str):
+        raise ValueError(f"task id must be a string, got {task_id!r}")
+    spec = TASKS.get(task_id)
+    if spec is None:
+        versions = [s for s in TASKS.values() if s.name == task_id]
+        if versions:
+            spec = max(versions, key=lambda s: s.version)
+    if spec is None:
+        raise ValueError(f"unknown task {task_id!r}; registered: {', '.join(task_ids())}")
+    return Task(spec, **overrides)
+
+
+# --- the suite -------------------------------------------------------------------------------------
+def _ms(dt: float) -> str:
+    return f"{round(dt * 1000):d}ms"
+
+
+def _slippery_at(control_dt: float) -> dict[str, Any]:
+    """The ``slippery`` pushes with the impulse restated for ``control_dt``: an impulse acts for one control
+    step, so its force is scaled to deliver the preset's 20 N·s at every control rate."""
+    base = make_config("slippery")
+    pushes = []
+    for d in base.disturbances:
+        if d.kind == "impulse":
+            f = tuple(x * base.control_dt / control_dt for x in d.force)
+            d = dataclasses.replace(d, force=f)  # type: ignore[arg-type]
+        pushes.append(d)
+    return {"disturbances": tuple(pushes)}
+
+
+def _noisy_at(control_dt: float) -> dict[str, Any]:
+    """The ``noisy`` sensing with the message latency restated in control steps (at least one)."""
+    base = make_config("noisy")
+    latency = base.sensing.message_delay * base.control_dt  # 20 ms
+    steps = max(1, math.ceil(latency / control_dt - 1e-9))
+    return {"sensing": dataclasses.replace(base.sensing, message_delay=steps)}
+
+
+_SCENARIO_NOTES: dict[str, str] = {
+    "paper": "the paper's run: 4 robots, ellipse → pinched diamond",
+    "asymmetric": "5 unevenly spaced robots: the coupling matters",
+    "mismatch": "per-robot mass/inertia/geometry drawn at reset, 30 N·m",
+    "noisy": "sensor noise, late and dropped neighbour messages",
+    "slippery": "friction-limited grip (μ = 0.3) and pushes",
+}
+_ADJUST: dict[str, Callable[[float], dict[str, Any]]] = {"slippery": _slippery_at, "noisy": _noisy_at}
+
+
+def _register_suite() -> None:
+    variants = (("torque", 0.005), ("velocity", 0.05))
+    for scenario, note in _SCENARIO_NOTES.items():
+        for interface, dt in variants:
+            settings: dict[str, Any] = {"reward": RewardWeights.bounded(), **_RESET_NOISE}
+            reference: dict[str, Any] = {}
+            if scenario in _ADJUST:
+                settings.update(_ADJUST[scenario](dt))
+                reference = _ADJUST[scenario](0.005)
+            short = "vel" if interface == "velocity" else "torque"
+            register_task(
+                TaskSpec(
+                    name=f"{scenario}-{short}-{_ms(dt)}",
+                    version=0,
+                    scenario=scenario,
+                    action_interface=interface,
+                    control_dt=dt,
+                    description=note,
+                    settings=settings,
+                    reference_settings=reference,
+                )
+            )
+    register_task(
+        TaskSpec(
+            name="paper-torque-50ms",
+            version=0,
+            scenario="paper",
+            action_interface="torque",
+            control_dt=0.05,
+            description="the paper's run with wheel torques held for 50 ms",
+            settings={"reward": RewardWeights.bounded(), **_RESET_NOISE},
+        )
+    )
+
+
+_register_suite()
+
+
+def task_table() -> str:
+    """The Markdown table of the registered tasks (every version), as in ``docs/tasks.md``."""
+    rows = [
+        "| id | scenario | actions | control step | robots | horizon | test / validation episodes | what it tests |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for tid in task_ids(latest_only=False):
+        t = make_task(tid)
+        c = t.config
+        rows.append(
+            f"| `{tid}` | `{t.spec.scenario}` | {c.action_interface} | {c.control_dt * 1000:g} ms "
+            f"({c.frame_skip} × {c.dt * 1000:g} ms) | {c.n_robots} | {c.horizon:g} s ({c.max_steps} steps) | "
+            f"{len(t.test_seeds)} / {len(t.validation_seeds)} | {t.spec.description} |"
+        )
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    print(task_table())

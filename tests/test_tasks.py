@@ -1,0 +1,122 @@
+"""The task suite: ids, versions, seeds, the three faces, and a golden rollout per task id."""
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from sync_formation_env.tasks import TASKS, TEST_SEEDS, VALIDATION_SEEDS, TaskSpec, make_task, register_task, task_ids
+
+#: sha256 (first 16 hex digits) of a fixed-seed rollout of every task id; a change that alters what a
+#: task does (dynamics, observation, reward, termination, seeds -> initial states) changes its hash and
+#: needs a new task version, not a new hash.
+GOLDEN = {
+    "paper-torque-5ms-v0": "3820e57354853fe8",
+    "paper-vel-50ms-v0": "aceca569ffea8307",
+    "asymmetric-torque-5ms-v0": "924df7d7607041f7",
+    "asymmetric-vel-50ms-v0": "0283d0d526b8066b",
+    "mismatch-torque-5ms-v0": "74fdf9631c7319d2",
+    "mismatch-vel-50ms-v0": "ea736ffc27dac819",
+    "noisy-torque-5ms-v0": "9dfb4f10f20a2668",
+    "noisy-vel-50ms-v0": "a87acb97abe07882",
+    "slippery-torque-5ms-v0": "5ebd1c0fb36aa181",
+    "slippery-vel-50ms-v0": "90cb98ead9b4381e",
+    "paper-torque-50ms-v0": "fed3a8bbcd97b683",
+}
+
+
+def rollout_hash(task_id: str, seconds: float = 3.5) -> str:
+    """Two episodes (the first two test seeds), random actions from a fixed generator, 3.5 s (past the
+    first pushes of ``slippery``)."""
+    task = make_task(task_id)
+    steps = round(seconds / task.config.control_dt)
+    env = task.batched_env(2)
+    obs, _ = env.reset(seed=list(task.test_seeds[:2]))
+    rng = np.random.default_rng(0)
+    h = hashlib.sha256()
+    for _ in range(steps):
+        h.update(np.round(obs.astype(np.float64), 4).tobytes())
+        obs, rew, term, trunc, _ = env.step(rng.uniform(-1, 1, (2, env.n_robots, 2)).astype(np.float32))
+        h.update(np.round(rew.astype(np.float64), 4).tobytes())
+        h.update(term.tobytes() + trunc.tobytes())
+    return h.hexdigest()[:16]
+
+
+def test_every_registered_task_has_a_golden_hash():
+    assert set(task_ids(latest_only=False)) == set(GOLDEN)
+
+
+@pytest.mark.parametrize("task_id", sorted(GOLDEN))
+def test_golden_rollout(task_id):
+    assert rollout_hash(task_id) == GOLDEN[task_id]
+
+
+@pytest.mark.parametrize("task_id", sorted(GOLDEN))
+def test_every_task_builds_its_three_faces(task_id):
+    from training.vec_env import make_task_vec_env
+
+    task = make_task(task_id)
+    env = task.parallel_env()
+    obs, _ = env.reset(seed=task.test_seeds[0])
+    obs, rew, term, trunc, info = env.step({a: env.action_space(a).sample() * 0 for a in env.agents})
+    assert set(rew) == set(env.possible_agents)
+    b = task.batched_env(2)
+    o, _ = b.reset(seed=0)
+    assert o.shape == (2, task.config.n_robots, 29)
+    venv = make_task_vec_env(task, 2)
+    assert venv.num_envs == 2 * task.config.n_robots
+    venv.reset()
+    venv.step(np.zeros((venv.num_envs, 2), np.float32))
+
+
+def test_ids_spell_interface_and_control_step():
+    for tid in task_ids():
+        task = make_task(tid)
+        name, _, version = tid.rpartition("-v")
+        assert version.isdigit()
+        interface = "vel" if task.config.action_interface == "velocity" else "torque"
+        assert f"-{interface}-{round(task.config.control_dt * 1000)}ms" in name
+
+
+def test_seed_sets_are_disjoint_and_large_enough():
+    assert len(TEST_SEEDS) >= 32 and len(VALIDATION_SEEDS) >= 16
+    assert not set(TEST_SEEDS) & set(VALIDATION_SEEDS)
+    # the training streams 1_000_000 + 1000·seed + j (seed, j < 1000) stay below both
+    assert min(TEST_SEEDS + VALIDATION_SEEDS) >= 2_000_000
+
+
+def test_make_task_versions_and_errors():
+    assert make_task("paper-vel-50ms").id == "paper-vel-50ms-v0"
+    with pytest.raises(ValueError, match="unknown task 'nope'"):
+        make_task("nope")
+    with pytest.raises(ValueError, match="already registered"):
+        register_task(TASKS["paper-vel-50ms-v0"])
+    spec = TASKS["paper-vel-50ms-v0"]
+    with pytest.raises(ValueError, match="is invalid"):
+        register_task(TaskSpec(**{**spec.__dict__, "version": 99, "control_dt": 0.0123}))
+    t = make_task("paper-vel-50ms-v0", horizon=2.0)
+    assert t.overridden and t.config.horizon == 2.0 and not make_task("paper-vel-50ms-v0").overridden
+
+
+def test_reference_config_is_the_same_physics_at_5ms_with_torques():
+    for tid in task_ids():
+        task = make_task(tid)
+        ref = task.reference_config()
+        assert ref.action_interface == "torque" and ref.control_dt == ref.dt == task.config.dt
+        for field in ("robot", "randomization", "friction_coefficient", "init_position_noise", "horizon", "reward"):
+            assert getattr(ref, field) == getattr(task.config, field), (tid, field)
+
+
+def test_impulses_deliver_the_same_momentum_at_every_control_rate():
+    fast, slow = make_task("slippery-torque-5ms-v0").config, make_task("slippery-vel-50ms-v0").config
+    for a, b in zip(fast.disturbances, slow.disturbances, strict=True):
+        if a.kind == "impulse":
+            np.testing.assert_allclose(np.asarray(a.force) * fast.control_dt, np.asarray(b.force) * slow.control_dt)
+    ref = make_task("slippery-vel-50ms-v0").reference_config()
+    assert ref.disturbances == fast.disturbances
+
+
+def test_tasks_use_the_bounded_reward_with_the_termination_penalty():
+    for tid in task_ids():
+        r = make_task(tid).config.reward
+        assert r.kind == "bounded" and r.termination_penalty
