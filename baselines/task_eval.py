@@ -26,16 +26,12 @@ from .rollout import run_episodes
 
 __all__ = ["SPLITS", "evaluate_on_task", "split_seeds", "main"]
 
-SPLITS = ("validation", "test")
+SPLITS = ("validation", "test", "train_formations")
 
 
 def split_seeds(task: Task, split: str) -> tuple[int, ...]:
-    """The episode seeds of ``split`` (``"validation"`` or ``"test"``) of ``task``."""
-    if split == "validation":
-        return task.validation_seeds
-    if split == "test":
-        return task.test_seeds
-    raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    """The episode seeds of ``split`` of ``task``."""
+    return tuple(s for _, s in task.episodes(split))
 
 
 def evaluate_on_task(
@@ -43,27 +39,34 @@ def evaluate_on_task(
 ) -> dict[str, Any]:
     """Run ``policy`` (a policy name or a model path) on the episodes of ``split`` of ``task``.
 
+    :param split: ``"validation"``, ``"test"`` or, on a procedural task, ``"train_formations"``.
+    :param max_episodes: use only the first ``K`` episodes of the split (smoke runs).
     :returns: ``{"task", "policy", "split", "control_dt", "interface", "seeds", "episodes": [metrics per
-        episode], "summary": {metric: {"mean", "ci95"}}}``.
+        episode], "summary": {metric: {"mean", "ci95", "n"}}}``.
     """
     t = task if isinstance(task, Task) else make_task(task)
-    seeds = list(split_seeds(t, split))
-    if max_episodes is not None:
-        if max_episodes < 1:
-            raise ValueError(f"max_episodes must be >= 1, got {max_episodes!r}")
-        seeds = seeds[:max_episodes]
     torque_law = policy in POLICY_NAMES and policy not in VELOCITY_POLICY_NAMES
-    cfg = t.reference_config() if torque_law else t.config
-    pol = load_policy(policy, cfg)
-    trace = run_episodes(cfg, pol, seeds)
-    eps = episode_metrics(trace)
+    pairs = t.episodes(split, reference=torque_law)
+    if max_episodes is not None:
+        if isinstance(max_episodes, bool) or not isinstance(max_episodes, int) or max_episodes < 1:
+            raise ValueError(f"max_episodes must be an integer >= 1, got {max_episodes!r}")
+        pairs = pairs[:max_episodes]
+    eps: list[dict[str, float]] = []
+    k = 0
+    while k < len(pairs):  # one batch per run of episodes with the same settings
+        cfg, j = pairs[k][0], k
+        while j < len(pairs) and pairs[j][0] is cfg:
+            j += 1
+        eps += episode_metrics(run_episodes(cfg, load_policy(policy, cfg), [s for _, s in pairs[k:j]]))
+        k = j
+    cfg = pairs[0][0]
     return {
         "task": t.id,
         "policy": policy,
         "split": split,
         "control_dt": cfg.control_dt,
         "interface": cfg.action_interface,
-        "seeds": seeds,
+        "seeds": [s for _, s in pairs],
         "episodes": eps,
         "summary": summarise(eps),
     }

@@ -72,6 +72,12 @@ class TaskSpec:
         control steps — impulses, message delays — restated for the 5 ms step).
     :param test_seeds: episodes of the final evaluation.
     :param validation_seeds: episodes for every choice made during development.
+    :param formations: for a procedural task, the :class:`~sync_formation_env.procedural.FormationRanges`
+        its formations are drawn from (``None``: the scenario's one formation).
+    :param train_formations: formation seeds trained on (procedural task).
+    :param validation_formations: formation seeds of the validation episodes, never trained on (one
+        episode each, with the matching validation seed).
+    :param test_formations: formation seeds of the test episodes (one each, with the matching test seed).
     """
 
     name: str
@@ -84,11 +90,20 @@ class TaskSpec:
     reference_settings: Mapping[str, Any] = field(default_factory=dict)
     test_seeds: tuple[int, ...] = TEST_SEEDS
     validation_seeds: tuple[int, ...] = VALIDATION_SEEDS
+    formations: Any = None
+    train_formations: tuple[int, ...] = ()
+    validation_formations: tuple[int, ...] = ()
+    test_formations: tuple[int, ...] = ()
 
     @property
     def id(self) -> str:
         """The versioned id, ``<name>-v<version>``."""
         return f"{self.name}-v{self.version}"
+
+    @property
+    def procedural(self) -> bool:
+        """Whether the task draws its formations (:mod:`sync_formation_env.procedural`)."""
+        return self.formations is not None
 
 
 class Task:
@@ -103,7 +118,8 @@ class Task:
     def __init__(self, spec: TaskSpec, **overrides: Any) -> None:
         self.spec = spec
         self.overrides = dict(overrides)
-        self.config: EnvConfig = make_config(
+        #: the task's settings (a procedural task: those of its first training formation)
+        self.base_config: EnvConfig = make_config(
             spec.scenario,
             **{
                 "action_interface": spec.action_interface,
@@ -112,6 +128,47 @@ class Task:
                 **overrides,
             },
         )
+        self.config: EnvConfig = self._formation(spec.train_formations[0]) if spec.procedural else self.base_config
+
+    def _formation(self, seed: int) -> EnvConfig:
+        from .procedural import generate_formation
+
+        return generate_formation(seed, self.spec.formations, base=self.base_config)
+
+    def formation_configs(self, which: str = "train") -> list[EnvConfig]:
+        """The settings of each formation of ``which`` (``"train"``, ``"validation"``, ``"test"``); a task
+        with one formation has one of each."""
+        if which not in ("train", "validation", "test"):
+            raise ValueError(f"which must be 'train', 'validation' or 'test', got {which!r}")
+        if not self.spec.procedural:
+            return [self.config]
+        seeds = {"train": self.spec.train_formations, "validation": self.spec.validation_formations,
+                 "test": self.spec.test_formations}[which]  # fmt: skip
+        return [self._formation(s) for s in seeds]
+
+    def episodes(self, split: str, *, reference: bool = False) -> list[tuple[EnvConfig, int]]:
+        """``(settings, episode seed)`` of every episode of ``split``.
+
+        :param split: ``"validation"``, ``"test"``, or (procedural tasks) ``"train_formations"`` — the test
+            seeds on the formations trained on, to measure the generalisation gap.
+        :param reference: the analytic torque laws' settings (:meth:`reference_config`) instead.
+        """
+        if split == "validation":
+            seeds, which = self.validation_seeds, "validation"
+        elif split == "test":
+            seeds, which = self.test_seeds, "test"
+        elif split == "train_formations" and self.spec.procedural:
+            seeds, which = self.test_seeds, "train"
+        else:
+            raise ValueError(
+                f"split must be 'validation', 'test' or, for a procedural task, 'train_formations'; got {split!r}"
+            )
+        configs = self.formation_configs(which)
+        if reference:
+            configs = [self._reference_of(c) for c in configs]
+        if not self.spec.procedural:
+            return [(configs[0], s) for s in seeds]
+        return [(configs[k % len(configs)], s) for k, s in enumerate(seeds[: max(len(configs), 1)])]
 
     @property
     def id(self) -> str:
@@ -132,8 +189,11 @@ class Task:
 
     def reference_config(self) -> EnvConfig:
         """The task's physics and seeds with torque actions every physics step: where the analytic laws run."""
+        return self._reference_of(self.config)
+
+    def _reference_of(self, config: EnvConfig) -> EnvConfig:
         fix = {k: v for k, v in self.spec.reference_settings.items() if k not in self.overrides}
-        return dataclasses.replace(self.config, action_interface="torque", frame_skip=1, **fix)
+        return dataclasses.replace(config, action_interface="torque", frame_skip=1, **fix)
 
     def parallel_env(self, **kwargs: Any) -> Any:
         """The PettingZoo ``ParallelEnv`` of the task (``render_mode`` etc. as keywords)."""
@@ -142,10 +202,23 @@ class Task:
         return SyncFormationEnv(self.config, **kwargs)
 
     def batched_env(self, num_envs: int, **kwargs: Any) -> Any:
-        """The :class:`~sync_formation_env.vector.BatchedEnv` of the task with ``num_envs`` environments."""
+        """The :class:`~sync_formation_env.vector.BatchedEnv` of the task with ``num_envs`` environments.
+
+        A procedural task gives a :class:`~sync_formation_env.multi.ConcatBatchedEnv`: environment ``j``
+        runs training formation ``j mod K`` (``K`` formations; with fewer environments than formations,
+        only the first ``num_envs`` formations are used).
+        """
         from .vector import BatchedEnv
 
-        return BatchedEnv(num_envs, self.config, **kwargs)
+        if not self.spec.procedural:
+            return BatchedEnv(num_envs, self.config, **kwargs)
+        from .multi import ConcatBatchedEnv
+
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        configs = self.formation_configs("train")
+        counts = [len(range(k, num_envs, len(configs))) for k in range(len(configs))]
+        return ConcatBatchedEnv([BatchedEnv(n, c, **kwargs) for c, n in zip(configs, counts, strict=True) if n])
 
     def __repr__(self) -> str:
         extra = f", overrides={self.overrides}" if self.overrides else ""
@@ -254,6 +327,24 @@ def _register_suite() -> None:
                     reference_settings=reference,
                 )
             )
+    from .procedural import FormationRanges, formation_seeds
+
+    register_task(
+        TaskSpec(
+            name="procedural-vel-50ms",
+            version=0,
+            scenario="paper",
+            action_interface="velocity",
+            control_dt=0.05,
+            description="4 robots on drawn formations (shape, size, schedule, moving centre): "
+            "16 trained on, unseen ones for validation and test",
+            settings={"reward": RewardWeights.bounded(), **_RESET_NOISE},
+            formations=FormationRanges(n_robots=(4, 4)),
+            train_formations=formation_seeds("train", 16),
+            validation_formations=tuple(range(500_000, 500_016)),
+            test_formations=formation_seeds("test", 32),
+        )
+    )
     register_task(
         TaskSpec(
             name="paper-torque-50ms",

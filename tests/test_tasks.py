@@ -21,6 +21,7 @@ GOLDEN = {
     "noisy-vel-50ms-v0": "a87acb97abe07882",
     "slippery-torque-5ms-v0": "5ebd1c0fb36aa181",
     "slippery-vel-50ms-v0": "90cb98ead9b4381e",
+    "procedural-vel-50ms-v0": "fa16dd13f0fe9f42",
     "paper-torque-50ms-v0": "fed3a8bbcd97b683",
 }
 
@@ -120,3 +121,50 @@ def test_tasks_use_the_bounded_reward_with_the_termination_penalty():
     for tid in task_ids():
         r = make_task(tid).config.reward
         assert r.kind == "bounded" and r.termination_penalty
+
+
+def test_procedural_task_trains_on_its_formations_and_tests_on_unseen_ones():
+    task = make_task("procedural-vel-50ms-v0")
+    spec = task.spec
+    assert len(set(spec.train_formations) | set(spec.validation_formations) | set(spec.test_formations)) == (
+        len(spec.train_formations) + len(spec.validation_formations) + len(spec.test_formations)
+    )
+    train = task.formation_configs("train")
+    assert len({c.formation for c in train}) == len(train) == 16
+    test_cfgs = {id(c) for c, _ in task.episodes("test")}
+    assert len(test_cfgs) == len(task.test_seeds) == 32
+    env = task.batched_env(20)  # environment j runs training formation j mod 16
+    assert env.num_envs == 20 and [p.config.formation for p in env.parts] == [c.formation for c in train]
+    assert [p.num_envs for p in env.parts] == [2] * 4 + [1] * 12
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (20, 4, 29) and np.all(np.isfinite(obs))
+    with pytest.raises(ValueError, match="split"):
+        make_task("paper-vel-50ms-v0").episodes("train_formations")
+
+
+def test_concat_batched_env_equals_its_parts_bit_for_bit():
+    from sync_formation_env.multi import ConcatBatchedEnv
+    from sync_formation_env.vector import BatchedEnv
+
+    task = make_task("procedural-vel-50ms-v0", horizon=0.5)
+    a_cfg, b_cfg = task.formation_configs("train")[:2]
+    cat = ConcatBatchedEnv([BatchedEnv(2, a_cfg), BatchedEnv(3, b_cfg)])
+    sep = [BatchedEnv(2, a_cfg), BatchedEnv(3, b_cfg)]
+    oc, _ = cat.reset(seed=7)
+    o0, _ = sep[0].reset(seed=7)
+    o1, _ = sep[1].reset(seed=9)
+    np.testing.assert_array_equal(oc, np.concatenate([o0, o1]))
+    rng = np.random.default_rng(0)
+    for _ in range(15):  # past the 10-step horizon: auto-resets included
+        act = rng.uniform(-1, 1, (5, 4, 2)).astype(np.float32)
+        oc, rc, tc, uc, ic = cat.step(act)
+        r0 = sep[0].step(act[:2])
+        r1 = sep[1].step(act[2:])
+        np.testing.assert_array_equal(oc, np.concatenate([r0[0], r1[0]]))
+        np.testing.assert_array_equal(rc, np.concatenate([r0[1], r1[1]]))
+        np.testing.assert_array_equal(uc, np.concatenate([r0[3], r1[3]]))
+        np.testing.assert_array_equal(
+            ic["position_error"], np.concatenate([r0[4]["position_error"], r1[4]["position_error"]])
+        )
+    with pytest.raises(ValueError, match="same number of robots"):
+        ConcatBatchedEnv([BatchedEnv(1, "paper"), BatchedEnv(1, "asymmetric")])
