@@ -168,3 +168,13 @@ def test_concat_batched_env_equals_its_parts_bit_for_bit():
         )
     with pytest.raises(ValueError, match="same number of robots"):
         ConcatBatchedEnv([BatchedEnv(1, "paper"), BatchedEnv(1, "asymmetric")])
+
+
+def test_docs_show_the_current_task_table():
+    from pathlib import Path
+
+    from sync_formation_env.tasks import task_table
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "tasks.md").read_text()
+    shown = text.split("<!-- task-table:start -->\n", 1)[1].split("\n<!-- task-table:end -->", 1)[0]
+    assert shown == task_table(), "docs/tasks.md is stale: paste the output of python -m sync_formation_env.tasks"
