@@ -65,12 +65,18 @@ class Learner:
     :param description: one line for the docs.
     :param settings: :class:`~training.config.TrainConfig` fields.
     :param interfaces: the action interfaces it can train on.
+    :param per_interface: settings that differ by action interface (``{"velocity": {...}}``).
     """
 
     name: str
     description: str
     settings: dict[str, Any] = field(default_factory=dict)
     interfaces: tuple[str, ...] = ("torque", "velocity")
+    per_interface: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def settings_for(self, interface: str) -> dict[str, Any]:
+        """The training settings on a task with action interface ``interface``."""
+        return {**self.settings, **self.per_interface.get(interface, {})}
 
 
 #: the learners; hyper-parameters documented in docs/leaderboard.md
@@ -88,9 +94,11 @@ LEARNERS: dict[str, Learner] = {
             "learning_rate": 3e-4,
             "gamma": 0.99,
             "net_arch": [64, 64],
-            "log_std_init": -1.0,
         },
-    ),  # fmt: skip
+        # exploration scaled to the plant: a velocity command is tracked by the inner loop (σ = 0.37 of the
+        # limits); a torque every 5 ms is integrated twice by the plant (σ = 0.05 of the torque limit)
+        per_interface={"velocity": {"log_std_init": -1.0}, "torque": {"log_std_init": -3.0}},
+    ),
     "residual": Learner(
         "residual",
         "PPO residual over the task's best torque law (zero-initialised, held 10 control steps; SB3)",
@@ -109,7 +117,7 @@ LEARNERS: dict[str, Learner] = {
             "alpha": 0.2,
         },
         interfaces=("torque",),
-    ),  # fmt: skip
+    ),
 }
 
 
@@ -240,7 +248,7 @@ def select_and_test(run_dir: str | Path, task_id: str, max_episodes: int | None 
 def trial_configs(cell: Cell, out_dir: Path, base_policy: str) -> list[TrainConfig]:
     """The training configurations of a cell (one per training seed)."""
     learner = LEARNERS[cell.learner]
-    settings = dict(learner.settings)
+    settings = learner.settings_for(make_task(cell.task).config.action_interface)
     if settings.get("mode") == "residual":
         settings["base_policy"] = base_policy
     every = max(cell.robot_steps // 8, 1)

@@ -1,0 +1,112 @@
+"""The leaderboard protocol: best analytic law on validation, checkpoint selection on validation,
+one test evaluation, aggregation over training seeds, and the output files (marl-eval schema)."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from training import leaderboard as lb  # noqa: E402
+from training.config import TrainConfig  # noqa: E402
+from training.train import train  # noqa: E402
+
+TASK = "paper-vel-50ms-v0"
+
+
+def _fake_result(rms, n=4, policy="x", task=TASK):
+    eps = [
+        {"rms_position_error": rms + 0.001 * k, "rms_sync_error": 0.1, "final_position_error": 0.01,
+         "peak_sync_error": 0.2, "terminated": 0.0, "return": -10.0}
+        for k in range(n)
+    ]  # fmt: skip
+    from baselines.metrics import summarise
+
+    summary = summarise([{**e, **{m: 0.0 for m in ("peak_position_error", "final_sync_error", "settling_time",
+                                                    "control_effort", "saturated_fraction")}} for e in eps])  # fmt: skip
+    return {"task": task, "policy": policy, "split": "test", "control_dt": 0.05, "interface": "velocity",
+            "seeds": list(range(n)), "episodes": eps, "summary": summary}  # fmt: skip
+
+
+def test_aggregate_marks_the_best_analytic_law_and_averages_over_training_seeds():
+    refs = {TASK: {"best": "uncoupled", "best_torque": "uncoupled",
+                   "test": {"zero": _fake_result(1.4), "uncoupled": _fake_result(0.1), "synchronous": _fake_result(0.12)}}}  # fmt: skip
+    learned = {(TASK, "ippo"): [{"test": _fake_result(0.09), "robot_steps": 100, "wall_s": 5.0},
+                                {"test": _fake_result(0.11), "robot_steps": 200, "wall_s": 7.0}]}  # fmt: skip
+    rows = lb.aggregate(refs, learned)
+    by = {r["policy"]: r for r in rows}
+    assert by["ippo"]["n_seeds"] == 2 and by["uncoupled"]["n_seeds"] == 1
+    assert by["ippo"]["rms_position_error"] == pytest.approx(0.1015)  # mean of the two seeds' test means
+    assert by["ippo"]["rms_position_error_ci95"] > 0
+    assert by["ippo"]["robot_steps"] == 150 and by["ippo"]["wall_s"] == 6.0
+    assert by["uncoupled"]["ratio_to_best_analytic"] == pytest.approx(1.0)
+    assert all(r["best_analytic"] == "uncoupled" for r in rows)
+    for key in ("task", "policy", "interface", "control_dt", "robot_steps", "wall_s", "n_seeds",
+                "rms_position_error", "rms_sync_error", "final_position_error", "rms_position_error_ci95"):  # fmt: skip
+        assert all(key in r for r in rows)
+    table = lb.markdown_table(rows)
+    assert "uncoupled (best analytic)" in table and table.count("\n") == len(rows) + 1
+    me = lb.marl_eval_json(refs, learned)["sync_formation"][TASK]
+    assert set(me) == {"zero", "uncoupled", "synchronous", "ippo"}
+    assert set(me["ippo"]) == {"run_0", "run_1"}
+    step = me["ippo"]["run_1"]["step_0"]
+    assert step["step_count"] == 200 and len(step["neg_rms_position_error"]) == 4
+    assert me["ippo"]["run_0"]["absolute_metrics"]["neg_rms_position_error"][0] == pytest.approx(-0.09)
+
+
+def test_cells_are_validated():
+    with pytest.raises(ValueError, match="unknown learner"):
+        lb.Cell(TASK, "nope", (0,), 10)
+    with pytest.raises(ValueError, match="cannot train"):
+        lb.Cell(TASK, "residual", (0,), 10)  # residual needs a torque task
+    with pytest.raises(ValueError, match="unknown task"):
+        lb.Cell("nope-v0", "ippo", (0,), 10)
+    for name, grid in lb.GRIDS.items():
+        assert grid(), name
+
+
+def test_exploration_is_scaled_per_interface():
+    vel = lb.trial_configs(lb.Cell(TASK, "ippo", (0, 1), 1000), lb.Path("/tmp/x"), "uncoupled")
+    tq = lb.trial_configs(lb.Cell("paper-torque-5ms-v0", "ippo", (0,), 1000), lb.Path("/tmp/x"), "uncoupled")
+    assert [c.seed for c in vel] == [0, 1] and vel[0].log_std_init == -1.0 and tq[0].log_std_init == -3.0
+    res = lb.trial_configs(lb.Cell("mismatch-torque-5ms-v0", "residual", (0,), 1000), lb.Path("/tmp/x"), "uncoupled")
+    assert res[0].base_policy == "uncoupled" and res[0].mode == "residual"
+
+
+def test_selection_reads_validation_only_then_tests_once(tmp_path, monkeypatch):
+    cfg = TrainConfig(task=TASK, mode="scratch", num_envs=2, n_steps=16, batch_size=64, total_timesteps=256,
+                      checkpoint_every=128, out_dir=str(tmp_path), name="r", progress=False, log_every=64)  # fmt: skip
+    run = train(cfg)
+    calls = []
+    real = lb.evaluate_on_task
+
+    def spy(task, policy, split="validation", **kw):
+        calls.append(split)
+        return real(task, policy, split, **kw)
+
+    monkeypatch.setattr(lb, "evaluate_on_task", spy)
+    out = lb.select_and_test(run, TASK, max_episodes=2)
+    n_candidates = len(out["validation"])
+    assert n_candidates >= 2  # the final model and at least one checkpoint
+    assert calls == ["validation"] * n_candidates + ["test"]
+    assert out["robot_steps"] in [s for s, _ in out["validation"]]
+    assert len(out["test"]["episodes"]) == 2
+    json.dumps(out, default=float)
+
+
+def test_analytic_references_choose_on_validation(monkeypatch):
+    calls = []
+
+    def fake(task, policy, split="validation", **kw):
+        calls.append((policy, split))
+        val = {"zero": 1.4, "synchronous": 0.2, "uncoupled": 0.1, "velocity_tracking": 0.15}[policy]
+        test = {"zero": 1.4, "synchronous": 0.05, "uncoupled": 0.1, "velocity_tracking": 0.01}[policy]
+        return _fake_result(val if split == "validation" else test, policy=policy)
+
+    monkeypatch.setattr(lb, "evaluate_on_task", fake)
+    ref = lb.analytic_references(TASK)
+    assert ref["best"] == "uncoupled" and ref["best_torque"] == "uncoupled"  # test numbers never decide
+    first_test = next(i for i, c in enumerate(calls) if c[1] == "test")
+    assert all(c[1] == "validation" for c in calls[:first_test]) and len(calls) == 2 * first_test
+    assert np.isclose(ref["test"]["velocity_tracking"]["summary"]["rms_position_error"]["mean"], 0.0115)
