@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--scenario", nargs="+", default=["paper"], help=f"scenario names or 'all' ({', '.join(scenario_names())})"
     )
-    p.add_argument("--seeds", default="5", help="how many (N -> seeds 0..N-1), a list '3,7,11' or a range '10-14'")
+    p.add_argument("--seeds", default="100-104", help="count N (0..N-1), list '3,7,11' or range '10-14'")
     p.add_argument("--out", default="results/eval", help="output folder")
     p.add_argument("--torque-limit", nargs="+", default=None,
                    help="override τ_max [N·m] (one or more; 'inf' = unlimited, physical action units)")  # fmt: skip

@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from baselines.seeds import TRAIN_SEED_STRIDE
+
 __all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES"]
 
 ALGOS = ("ppo", "sac")
@@ -80,7 +82,7 @@ class TrainConfig:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{k} must be an integer >= 1, got {v!r}")
-        for k in ("learning_starts", "checkpoint_every"):
+        for k in ("seed", "learning_starts", "checkpoint_every"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"{k} must be an integer >= 0, got {v!r}")
@@ -94,6 +96,11 @@ class TrainConfig:
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
         if not self.net_arch or any(not isinstance(h, int) or h < 1 for h in self.net_arch):
             raise ValueError(f"net_arch must be a non-empty list of positive integers, got {self.net_arch!r}")
+        if self.num_envs > TRAIN_SEED_STRIDE:
+            raise ValueError(
+                f"num_envs must be <= {TRAIN_SEED_STRIDE} (each training seed owns {TRAIN_SEED_STRIDE} environment "
+                f"streams), got {self.num_envs}"
+            )
         if not self.name:
             object.__setattr__(self, "name", f"{self.algo}_{self.mode}_{self.scenario}_s{self.seed}")
 

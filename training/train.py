@@ -9,7 +9,10 @@ baseline. Outputs under ``<out_dir>/<name>/``: ``config.json`` (the exact config
 ``model.zip`` (final model), ``obs_rms.npz`` (observation normalisation), ``progress.csv``
 (learning curve), ``tb/`` (TensorBoard), ``checkpoints/``, ``summary.json``.
 
-Training environments are seeded with ``1_000_000 + 1000·seed + j``; evaluation uses other seeds.
+Training environment ``j`` of run ``seed`` is seeded with ``1_000_000 + 1000·seed + j``
+(:func:`baselines.seeds.training_stream_seeds`), after SB3 has built the model (its
+``set_random_seed`` would otherwise reseed the environments with ``seed + j``); evaluation seeds lie
+below 1 000 000 (:mod:`baselines.seeds`).
 """
 
 from __future__ import annotations
@@ -30,15 +33,23 @@ from tqdm.auto import tqdm
 
 from baselines import make_policy
 from baselines.residual import OBS_RMS_FILE
+from baselines.seeds import TRAIN_SEED_OFFSET, training_stream_seeds
 from sync_formation_env.vector import BatchedEnv
 
 from .config import TrainConfig, parse_args
 from .residual_env import ResidualBatchedEnv
 from .vec_env import SyncFormationVecEnv
 
-__all__ = ["train", "make_training_env", "TrainingMonitor", "TRAIN_SEED_OFFSET", "CURVE_KEYS", "main"]
+__all__ = [
+    "train",
+    "make_training_env",
+    "TrainingMonitor",
+    "TRAIN_SEED_OFFSET",
+    "CURVE_KEYS",
+    "seed_training_env",
+    "main",
+]
 
-TRAIN_SEED_OFFSET = 1_000_000
 #: learning-curve columns of progress.csv: means over the team episodes finished since the last row
 CURVE_KEYS = ("team_return", "team_mean_position_error", "team_mean_sync_error", "team_final_position_error")
 
@@ -57,8 +68,22 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
             batched, make_policy(cfg.base_policy, batched.config), cfg.alpha, cfg.observe_base_action, cfg.residual_hold
         )
     venv = SyncFormationVecEnv(env)
-    venv.seed(TRAIN_SEED_OFFSET + 1000 * cfg.seed)
+    seed_training_env(venv, cfg)
     return VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
+
+
+def seed_training_env(venv: SyncFormationVecEnv | VecNormalize, cfg: TrainConfig) -> list[int]:
+    """Make the next reset seed environment ``j`` with ``training_stream_seeds(cfg.seed, cfg.num_envs)[j]``.
+
+    Call it after the SB3 model is built: the model's ``set_random_seed`` reseeds the environments.
+
+    :param venv: the training VecEnv (or its ``VecNormalize``).
+    :param cfg: the training configuration.
+    :returns: the per-environment seeds.
+    """
+    seeds = training_stream_seeds(cfg.seed, cfg.num_envs)
+    venv.seed(seeds[0])  # SyncFormationVecEnv.seed(s): environment j gets s + j
+    return seeds
 
 
 def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
@@ -173,6 +198,7 @@ def train(cfg: TrainConfig) -> Path:
     torch.set_num_threads(cfg.torch_threads)
     venv = make_training_env(cfg)
     model = _make_model(cfg, venv)
+    seed_training_env(venv, cfg)  # after the model: SB3's set_random_seed has just reseeded the envs with seed + j
     monitor = TrainingMonitor(cfg, venv, venv.venv.n_robots)
     t0 = time.time()
     learner_steps = -(-cfg.total_timesteps // _hold(cfg))  # the budget stays in robot-steps whatever the hold

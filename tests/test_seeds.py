@@ -1,0 +1,86 @@
+"""Training streams are the documented ones, disjoint across training seeds and from every evaluation seed set."""
+
+import pytest
+
+import baselines.evaluate as evaluate_cli
+from baselines.evaluate import parse_seeds
+from baselines.seeds import (
+    DEFAULT_EVAL_SEEDS,
+    TEST_SEEDS,
+    TRAIN_SEED_OFFSET,
+    VALIDATION_SEEDS,
+    check_disjoint_from_training,
+    training_stream_seeds,
+)
+from sync_formation_env.vector import BatchedEnv, episode_seeds
+
+
+def test_streams_are_disjoint_across_training_seeds_and_from_evaluation_sets():
+    streams = [set(training_stream_seeds(s, 1000)) for s in range(5)]
+    for a in range(5):
+        for b in range(a + 1, 5):
+            assert not streams[a] & streams[b]
+    everything = set().union(*streams)
+    assert min(everything) == TRAIN_SEED_OFFSET
+    for eval_set in (VALIDATION_SEEDS, TEST_SEEDS, parse_seeds(DEFAULT_EVAL_SEEDS), parse_seeds("100-109")):
+        assert not everything & set(eval_set)
+        check_disjoint_from_training(eval_set)
+    assert not set(VALIDATION_SEEDS) & set(TEST_SEEDS)
+    assert set(parse_seeds(DEFAULT_EVAL_SEEDS)) <= set(VALIDATION_SEEDS)
+    with pytest.raises(ValueError, match="training streams"):
+        check_disjoint_from_training([5, TRAIN_SEED_OFFSET + 3])
+    with pytest.raises(ValueError, match="num_envs"):
+        training_stream_seeds(0, 1001)
+
+
+def test_evaluate_cli_default_seeds_are_not_training_episodes(monkeypatch, tmp_path):
+    seen = {}
+
+    def fake_evaluate(policies, scenarios, seeds, out, *args, **kwargs):
+        seen["seeds"] = list(seeds)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.md").write_text("")
+        return []
+
+    monkeypatch.setattr(evaluate_cli, "evaluate", fake_evaluate)
+    assert evaluate_cli.main(["--out", str(tmp_path / "e"), "--no-progress"]) == 0
+    assert seen["seeds"] == parse_seeds(DEFAULT_EVAL_SEEDS)
+    assert all(s < TRAIN_SEED_OFFSET for s in seen["seeds"])
+    # the streams of the old seeding (training seed s + env j for the experiment's 3 seeds × 8 envs) too
+    assert not set(seen["seeds"]) & set(range(0, 2 + 8))
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_training_resets_use_the_documented_streams(monkeypatch, tmp_path, algo):
+    pytest.importorskip("stable_baselines3")
+    from training.config import TrainConfig
+    from training.train import train
+
+    seeds_seen: list = []
+    original = BatchedEnv.reset
+
+    def recording_reset(self, seed=None):
+        seeds_seen.append(episode_seeds(seed, self.num_envs))
+        return original(self, seed=seed)
+
+    monkeypatch.setattr(BatchedEnv, "reset", recording_reset)
+    cfg = TrainConfig(name=algo, out_dir=str(tmp_path), algo=algo, seed=2, num_envs=3, total_timesteps=96,
+                      n_steps=8, batch_size=24, n_epochs=1, learning_starts=0, buffer_size=500, gradient_steps=1,
+                      log_every=48, checkpoint_every=0, progress=False)  # fmt: skip
+    train(cfg)
+    seeded = [s for s in seeds_seen if s[0] is not None]
+    assert seeded, "the training environments were never seeded"
+    expected = [TRAIN_SEED_OFFSET + 2000 + j for j in range(3)]
+    assert seeded[-1] == expected == training_stream_seeds(2, 3)
+    # the reset that starts learning is the last seeded one (nothing reseeds after it)
+    assert all(s == expected for s in seeded)
+
+
+def test_train_config_refuses_overlapping_streams():
+    pytest.importorskip("stable_baselines3")
+    from training.config import TrainConfig
+
+    with pytest.raises(ValueError, match="num_envs"):
+        TrainConfig(num_envs=1001)
+    with pytest.raises(ValueError, match="seed"):
+        TrainConfig(seed=-1)
