@@ -111,3 +111,29 @@ def test_residual_model_starts_at_the_baseline(tmp_path):
 def test_train_cli_help_runs():
     out = subprocess.run([sys.executable, "-m", "training.train", "--help"], capture_output=True, text=True, check=True)
     assert "residual" in out.stdout and "--total-timesteps" in out.stdout
+
+
+@pytest.mark.parametrize("mode", ["residual", "scratch"])
+def test_sac_warm_up_acts_with_the_initial_actor_not_uniform_actions(tmp_path, monkeypatch, mode):
+    """Before ``learning_starts`` SAC collects with its initial actor: zero residual (tiny std) = the baseline."""
+    from training.vec_env import SyncFormationVecEnv
+
+    actions = []
+    original = SyncFormationVecEnv.step_async
+
+    def recording(self, a):
+        actions.append(np.array(a, dtype=np.float64))
+        return original(self, a)
+
+    monkeypatch.setattr(SyncFormationVecEnv, "step_async", recording)
+    cfg = TrainConfig(name="sac", out_dir=str(tmp_path), algo="sac", mode=mode, total_timesteps=64, num_envs=1,
+                      learning_starts=10_000, buffer_size=500, batch_size=16, gradient_steps=1, log_std_init=-20.0,
+                      checkpoint_every=0, progress=False)  # fmt: skip
+    train(cfg)
+    assert len(actions) >= 16
+    a = np.concatenate(actions)
+    if mode == "residual":
+        np.testing.assert_allclose(a, 0.0, atol=1e-6)  # the zero-initialised actor's residual
+    else:  # from scratch: the initial actor's mean with a tiny std, identical at identical observations...
+        assert np.all(np.abs(a) < 1.0)  # ...and never the uniform warm-up's spread over the whole box
+        assert np.std(a, axis=0).max() < 0.2

@@ -62,7 +62,7 @@ class TrainConfig:
         math.inf, "PPO: stop a rollout's epochs early once the approximate KL exceeds this (inf: never)"
     )
     buffer_size: int = _f(300_000, "SAC: replay buffer size (transitions)")
-    learning_starts: int = _f(10_000, "SAC: transitions collected before learning starts")
+    learning_starts: int = _f(10_000, "SAC: transitions collected (by the initial actor) before learning starts")
     gradient_steps: int = _f(4, "SAC: gradient steps per VecEnv step")
     norm_obs: bool = _f(True, "normalise observations with running statistics (VecNormalize)")
     norm_reward: bool = _f(True, "normalise rewards with running return statistics (VecNormalize)")

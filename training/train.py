@@ -86,6 +86,22 @@ def seed_training_env(venv: SyncFormationVecEnv | VecNormalize, cfg: TrainConfig
     return seeds
 
 
+class ActorWarmupSAC(SAC):
+    """SAC whose warm-up (the first ``learning_starts`` steps, before any gradient step) samples the actor.
+
+    SB3's SAC collects uniform random actions until ``learning_starts``: in residual mode that applies
+    ``|a_res| ≈ 0.5`` instead of the zero-initialised actor's 0, and from scratch uniform ``±τ_max``
+    torques. Here the warm-up transitions come from the initial stochastic actor (mean 0 in residual
+    mode, std ``exp(log_std_init)``), so training starts where the policy starts; learning still waits
+    for ``learning_starts`` transitions.
+    """
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return super()._sample_action(0, action_noise, n_envs)
+
+
 def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
     common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, seed=cfg.seed, device="cpu", verbose=0,
                   tensorboard_log=str(cfg.run_dir / "tb"))  # fmt: skip
@@ -99,7 +115,7 @@ def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
         )  # fmt: skip
         last = model.policy.action_net
     else:
-        model = SAC(
+        model = ActorWarmupSAC(
             "MlpPolicy", venv, buffer_size=cfg.buffer_size, learning_starts=cfg.learning_starts,
             batch_size=cfg.batch_size, train_freq=1, gradient_steps=cfg.gradient_steps,
             policy_kwargs=dict(net_arch=list(cfg.net_arch)), **common,
