@@ -137,3 +137,32 @@ def test_sac_warm_up_acts_with_the_initial_actor_not_uniform_actions(tmp_path, m
     else:  # from scratch: the initial actor's mean with a tiny std, identical at identical observations...
         assert np.all(np.abs(a) < 1.0)  # ...and never the uniform warm-up's spread over the whole box
         assert np.std(a, axis=0).max() < 0.2
+
+
+def test_learning_curve_reports_episode_length_and_early_end_rate(tmp_path):
+    """progress.csv and TensorBoard carry the mean episode length and the early-end fraction."""
+    import csv
+    from types import SimpleNamespace
+
+    from training.train import TrainingMonitor
+
+    cfg = TrainConfig(name="m", out_dir=str(tmp_path), log_every=1, progress=False)
+    cfg.run_dir.mkdir(parents=True)
+    monitor = TrainingMonitor(cfg, None, n_robots=2)
+    recorded = {}
+    monitor.model = SimpleNamespace(logger=SimpleNamespace(record=lambda k, v: recorded.__setitem__(k, v)))
+
+    def team(length, reason):
+        stats = {"length": float(length), "team_return": -1.0, "team_mean_position_error": 0.1,
+                 "team_mean_sync_error": 0.2, "team_final_position_error": 0.3}  # fmt: skip
+        return {"episode_stats": stats, "termination_reason": reason}
+
+    infos = [team(100, "position_error_bound"), {}, team(2000, ""), {}]
+    monitor.locals = {"infos": infos}
+    monitor.num_timesteps = 4
+    assert monitor._on_step()
+    monitor._on_training_end()
+    with (cfg.run_dir / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert float(rows[0]["episode_length"]) == 1050.0 and float(rows[0]["early_end_rate"]) == 0.5
+    assert recorded["formation/episode_length"] == 1050.0 and recorded["formation/early_end_rate"] == 0.5

@@ -50,8 +50,11 @@ __all__ = [
     "main",
 ]
 
-#: learning-curve columns of progress.csv: means over the team episodes finished since the last row
-CURVE_KEYS = ("team_return", "team_mean_position_error", "team_mean_sync_error", "team_final_position_error")
+#: learning-curve columns of progress.csv: means over the team episodes finished since the last row;
+#: ``episode_length`` in control steps, ``early_end_rate`` the fraction that terminated before the horizon
+#: (an error that falls because episodes got shorter is not learning)
+CURVE_KEYS = ("team_return", "team_mean_position_error", "team_mean_sync_error", "team_final_position_error",
+              "episode_length", "early_end_rate")  # fmt: skip
 
 
 def _hold(cfg: TrainConfig) -> int:
@@ -159,7 +162,10 @@ class TrainingMonitor(BaseCallback):
     def _on_step(self) -> bool:
         for k, info in enumerate(self.locals["infos"]):
             if k % self.n_robots == 0 and "episode_stats" in info:  # one entry per finished team episode
-                self.stats.append(info["episode_stats"])
+                stats = dict(info["episode_stats"])
+                stats["episode_length"] = float(stats["length"])
+                stats["early_end_rate"] = float(info["termination_reason"] != "")
+                self.stats.append(stats)
                 self.episodes += 1
         if self.pbar is not None:
             self.pbar.update(self.training_env.num_envs * _hold(self.cfg))
