@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from sync_formation_env import Engine, make_config, scenario_names
+from sync_formation_env.engine import TERMINATION_REASONS
 
 
 @dataclass
@@ -93,7 +94,7 @@ def _soak_preset(name: str, env_steps: int, args: SoakArgs, seeds: np.random.See
         rep.slipping_robot_steps += int(eng.slipping.sum())
         done = np.flatnonzero(res.terminated | res.truncated)
         for r in res.reason[done]:
-            key = ["truncated", "position_error_bound", "non_finite_state"][int(r)]
+            key = TERMINATION_REASONS[int(r)] or "truncated"
             rep.termination_counts[key] = rep.termination_counts.get(key, 0) + 1
         rep.nonfinite_terminations += int(np.sum(res.reason == 2))
         if done.size:

@@ -25,28 +25,30 @@ from .errors import FormationErrors, compute_errors
 from .formation import FormationTargets, evaluate_formation
 from .observation import build_observation, build_state, observation_bounds, state_bounds
 from .randomization import RANDOMIZED_FIELDS, field_scales, sample_scales
-from .reward import RewardTerms, compute_reward
+from .reward import RewardTerms, compute_reward, worst_reward_where_non_finite
 from .sensing import MessageChannel, broadcast_of, measure
 from .slip import apply_lateral_motion, lateral_force
 
 __all__ = ["Engine", "StepResult", "TERMINATION_REASONS"]
 
 #: ``StepResult.reason`` codes: index -> text reported in ``info["termination_reason"]``.
-TERMINATION_REASONS = ("", "position_error_bound", "non_finite_state")
-_REASON_ERROR, _REASON_NONFINITE = 1, 2
-_OBS_CLAMP = 1e6  # non-finite observation entries (only after a non-finite termination) are clamped to ±this
+#: ``"non_finite_state"``: the physical state became NaN/inf; ``"observation_overflow"``: the state is
+#: finite but an observation entry overflowed float32 (so the policy could not be shown it).
+TERMINATION_REASONS = ("", "position_error_bound", "non_finite_state", "observation_overflow")
+_REASON_ERROR, _REASON_NONFINITE, _REASON_OBS_OVERFLOW = 1, 2, 3
+_OBS_CLAMP = 1e6  # non-finite observation entries (only after such a termination) are clamped to ±this
 
 
-def _finite_per_env(state: np.ndarray, obs: np.ndarray) -> np.ndarray:
-    """``(B,)``: whether each environment's state and observations are all finite.
+def _finite_per_env(x: np.ndarray) -> np.ndarray:
+    """``(B,)``: whether each environment's entries of ``x`` ``(B, ...)`` are all finite.
 
     Fast path: a finite sum of all entries proves that every entry is finite (a NaN or an infinity
     makes the sum non-finite); only when it is not (a non-finite entry, or a finite overflow) are
     the environments checked one by one.
     """
-    if np.isfinite(np.add.reduce(state.reshape(-1))) and np.isfinite(np.add.reduce(obs.reshape(-1))):
-        return np.ones(state.shape[0], dtype=bool)
-    return np.all(np.isfinite(state), axis=(1, 2)) & np.all(np.isfinite(obs), axis=(1, 2))
+    if np.isfinite(np.add.reduce(x.reshape(-1))):
+        return np.ones(x.shape[0], dtype=bool)
+    return np.all(np.isfinite(x.reshape(x.shape[0], -1)), axis=1)
 
 
 class StepResult(NamedTuple):
@@ -251,11 +253,12 @@ class Engine:
         self.slipping = slipping
         v_dot, w_dot = dynamics.accelerations(total, p)
         lagrange = dynamics.lagrange_multipliers(state, torque, v_dot, w_dot, p)
-        if mu is not None:
-            lagrange[..., 0] = slip.friction
+        if mu is not None:  # λ1 at the end of the step, the instant of the no-slip λ1 = m v ω
+            lagrange[..., 0] = lateral_force(state, u, f_lat, p, mu, cfg.dt).friction
         elif cfg.disturbances:
             lagrange[..., 0] -= f_lat
-        return torque, lagrange
+        # a copy: the actuator's array is zeroed in place when an environment auto-resets
+        return torque.copy(), lagrange
 
     # ------------------------------------------------------------------------------------------
     def _evaluate(
@@ -308,19 +311,21 @@ class Engine:
         obs = self._observe(targets, err, reset_ids)
         terms = compute_reward(err, torque, cfg.reward)
 
-        finite = _finite_per_env(self.robot_state, obs)
+        state_finite = _finite_per_env(self.robot_state)
         if slip_u is not None:
-            finite &= np.all(np.isfinite(slip_u), axis=1)
+            state_finite &= np.all(np.isfinite(slip_u), axis=1)
+        obs_finite = _finite_per_env(obs)
         err_norm = np.sqrt(err.e[..., 0] * err.e[..., 0] + err.e[..., 1] * err.e[..., 1])
         too_far = np.any(err_norm > cfg.max_position_error, axis=1)
         reason = np.zeros(self.batch_size, dtype=np.int64)
         reason[too_far] = _REASON_ERROR
-        reason[~finite] = _REASON_NONFINITE
-        if not np.all(finite):
+        reason[~obs_finite] = _REASON_OBS_OVERFLOW
+        reason[~state_finite] = _REASON_NONFINITE
+        if not np.all(obs_finite):
             obs = np.clip(
                 np.nan_to_num(obs, nan=0.0, posinf=_OBS_CLAMP, neginf=-_OBS_CLAMP), self.obs_low, self.obs_high
             )
-            terms = RewardTerms(*(np.nan_to_num(x, nan=0.0, posinf=0.0, neginf=-_OBS_CLAMP) for x in terms))
+        terms = worst_reward_where_non_finite(terms, state_finite, cfg.reward)
         terminated = reason != 0
         truncated = (self.step_count >= cfg.max_steps) & ~terminated
         return StepResult(obs, terms.total, terminated, truncated, reason, terms, torque, lagrange, targets, err, t)
@@ -329,7 +334,8 @@ class Engine:
         """Global state of each environment, shape ``(B, 12·N + 5)`` float32."""
         last = self.last
         frac = np.minimum(self.step_count / self.config.max_steps, 1.0)
-        s = build_state(self.robot_state, last.targets, last.errors, frac)
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged state: clamped below, no warning
+            s = build_state(self.robot_state, last.targets, last.errors, frac)
         if not np.all(np.isfinite(s)):
             s = np.clip(
                 np.nan_to_num(s, nan=0.0, posinf=_OBS_CLAMP, neginf=-_OBS_CLAMP), self.state_low, self.state_high

@@ -36,9 +36,11 @@ Optional Gaussian pose noise (``init_position_noise``, ``init_heading_noise``; o
 
 ## Episode End
 * Truncation: after ``horizon`` seconds (paper: 10 s = 2000 steps of 5 ms).
-* Termination (all robots together): a robot's ‖e_i‖ exceeds ``max_position_error`` (10 m), or the
-  state becomes non-finite. ``info[agent]["termination_reason"]`` says which
-  (``"position_error_bound"``, ``"non_finite_state"``; ``""`` otherwise).
+* Termination (all robots together): a robot's ‖e_i‖ exceeds ``max_position_error`` (10 m), the
+  state becomes non-finite (it then gets the worst reward, ``reward.NON_FINITE_TERM_REWARD`` per
+  weighted term), or a finite state's observation overflows float32.
+  ``info[agent]["termination_reason"]`` says which (``"position_error_bound"``,
+  ``"non_finite_state"``, ``"observation_overflow"``; ``""`` otherwise).
 
 ## Info
 ``info[agent]`` holds float64 arrays in SI units: ``pose`` (x, y, θ), ``velocity`` (v, ω),

@@ -9,7 +9,11 @@ import numpy as np
 from .config import RewardWeights
 from .errors import FormationErrors
 
-__all__ = ["RewardTerms", "compute_reward"]
+__all__ = ["RewardTerms", "compute_reward", "worst_reward_where_non_finite", "NON_FINITE_TERM_REWARD"]
+
+#: each weighted term of a robot whose environment's state is not finite (and any term that
+#: overflowed to −inf or NaN): the worst reward, a large finite negative value, never 0 (the best)
+NON_FINITE_TERM_REWARD = -1e6
 
 
 class RewardTerms(NamedTuple):
@@ -35,3 +39,27 @@ def compute_reward(err: FormationErrors, torque: np.ndarray, w: RewardWeights) -
     sync = -w.sync * 0.5 * pair
     effort = -w.effort * 0.5 * (tau_r * tau_r + tau_l * tau_l)
     return RewardTerms(position + sync + effort, position, sync, effort)
+
+
+def worst_reward_where_non_finite(terms: RewardTerms, state_finite: np.ndarray, w: RewardWeights) -> RewardTerms:
+    """Give a diverged environment the worst reward; keep every reward finite.
+
+    In environments whose state is not finite (``state_finite[b]`` false) every term with a non-zero
+    weight becomes :data:`NON_FINITE_TERM_REWARD` for every robot (a term with weight 0 stays 0).
+    Elsewhere a term that overflowed (−inf, or NaN from ``0·inf``) becomes ``NON_FINITE_TERM_REWARD``
+    too. Finite terms of finite states are returned unchanged (the same arrays, no copy).
+
+    :param terms: the weighted terms, ``(B, N)`` each.
+    :param state_finite: ``(B,)`` bool, whether each environment's physical state is finite.
+    :param w: the reward weights.
+    """
+    if np.all(state_finite) and all(np.isfinite(np.add.reduce(t.reshape(-1))) for t in terms):
+        return terms  # the common case: nothing to do
+    parts = []
+    for term, weight in zip(terms[1:], (w.position, w.sync, w.effort), strict=True):
+        t = np.where(np.isfinite(term), term, NON_FINITE_TERM_REWARD)
+        t[~state_finite] = NON_FINITE_TERM_REWARD if weight != 0 else 0.0
+        parts.append(t)
+    total = parts[0] + parts[1] + parts[2]
+    total = np.where(np.isfinite(total), total, 3 * NON_FINITE_TERM_REWARD)  # finite parts whose sum overflowed
+    return RewardTerms(total, *parts)

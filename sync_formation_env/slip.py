@@ -21,7 +21,8 @@ If ``|λ1*| <= μ m g`` the wheels grip: ``u`` is set to exactly 0 (stiction). O
 advanced by the engine's integrator with the ``m u ω`` term held over the step, and the position then
 moves sideways by ``dt (u_old + u_new)/2`` along the normal at the mid-step heading. This is first
 order in ``dt`` on the lateral channel. A robot that grips (``u = 0`` throughout) follows exactly the
-no-slip trajectory. Only the lateral force is limited (no friction ellipse coupling it to traction).
+no-slip trajectory. The engine reports λ1 at the end of a control step: this projection evaluated on
+the end state (the instant of the no-slip ``λ1 = m v ω``). Only the lateral force is limited (no friction ellipse coupling it to traction).
 """
 
 from __future__ import annotations

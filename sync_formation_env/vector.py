@@ -65,7 +65,7 @@ __all__ = ["BatchedEnv", "BatchedEnvLike", "EPISODE_KEYS", "episode_seeds"]
 #:   the robots' means of the per-robot values; ``team_max_position_error`` ``(B,)`` — their maximum;
 #: * ``termination_reason`` ``(B,)`` int — why it ended (0 ``""`` = truncation at the horizon).
 #:
-#: After a ``"non_finite_state"`` termination (only possible with unlimited torques) the error
+#: After a ``"non_finite_state"`` or ``"observation_overflow"`` termination (only possible with unlimited torques) the error
 #: statistics of that one episode are NaN or inf; the next episode starts from zero again.
 EPISODE_KEYS = (
     "return", "length", "mean_position_error", "mean_sync_error", "max_position_error",

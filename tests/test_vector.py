@@ -159,9 +159,9 @@ def test_diverged_environment_is_reset_and_the_others_stay_finite():
     env = BatchedEnv(2, action_mode="physical", torque_limit=float("inf"), max_position_error=float("inf"))
     env.reset(seed=0)
     a = np.zeros((2, 4, 2))
-    a[0] = 1e300  # env 0's state overflows at once
+    a[0] = 1e300  # env 0's observation overflows float32 at once (its float64 state is still finite)
     obs, rew, term, _, info = env.step(a)
-    assert term.tolist() == [True, False] and info["episode"]["termination_reason"].tolist() == [2, 0]
+    assert term.tolist() == [True, False] and info["episode"]["termination_reason"].tolist() == [3, 0]
     assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
     obs, rew, term, _, info = env.step(np.zeros((2, 4, 2)))
     assert not term.any() and np.all(np.isfinite(obs)) and np.all(np.isfinite(env._ep_err_sum))

@@ -16,7 +16,7 @@ slot's dict holds
   replaces it with its own identical counts);
 * ``episode_stats`` — that robot's and its team's statistics (:data:`~sync_formation_env.vector.EPISODE_KEYS`,
   as floats), kept under their own key so that ``VecMonitor`` does not overwrite them;
-* ``termination_reason`` — ``""``, ``"position_error_bound"`` or ``"non_finite_state"``.
+* ``termination_reason`` — ``""`` or one of :data:`~sync_formation_env.engine.TERMINATION_REASONS`.
 
 The batched infos of the latest step (with ``reset_mask`` ``(B,)``) stay available as
 :attr:`SyncFormationVecEnv.last_infos`.
