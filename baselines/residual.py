@@ -17,12 +17,17 @@ imports stable-baselines3 lazily, only when a model is loaded.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["compose_residual", "augment_observation", "ModelPolicy", "load_model_policy", "OBS_RMS_FILE"]
+from sync_formation_env.scenarios import make_config
+
+__all__ = [
+    "compose_residual", "augment_observation", "ResidualHold", "ModelPolicy", "load_model_policy", "OBS_RMS_FILE",
+]  # fmt: skip
 
 OBS_RMS_FILE = "obs_rms.npz"  #: observation statistics saved beside the model (VecNormalize's)
 
@@ -38,17 +43,64 @@ def augment_observation(obs: np.ndarray, a_base: np.ndarray) -> np.ndarray:
     return np.concatenate([obs, a_base.astype(np.float32)], axis=-1)
 
 
+class ResidualHold:
+    """The residual hold, per environment: environment ``b`` takes a new residual at its steps
+    ``0, hold, 2·hold, …`` counted from its own episode start, and keeps it in between.
+
+    One implementation for training (:class:`training.residual_env.ResidualBatchedEnv`) and
+    evaluation (:class:`ModelPolicy`), so a model sees the same phase in both.
+
+    :param hold: control steps per residual (>= 1; 1: a new residual every step).
+    """
+
+    def __init__(self, hold: int = 1) -> None:
+        if isinstance(hold, bool) or not isinstance(hold, (int, np.integer)) or hold < 1:
+            raise ValueError(f"hold must be an integer >= 1, got {hold!r}")
+        self.hold = int(hold)
+        self.steps = np.zeros(0, dtype=np.int64)  #: (B,) control steps since each environment's episode start
+        self.residual = np.zeros((0, 0, 2))  #: (B, N, 2) the residual each environment holds
+
+    def reset(self, batch_size: int, n_robots: int, env_ids: np.ndarray | None = None) -> None:
+        """Restart the phase of environments ``env_ids`` (default: all, for a batch of ``batch_size``)."""
+        if env_ids is None or self.steps.shape[0] != batch_size or self.residual.shape[1] != n_robots:
+            self.steps = np.zeros(batch_size, dtype=np.int64)
+            self.residual = np.zeros((batch_size, n_robots, 2))
+        else:
+            ids = np.asarray(env_ids, dtype=np.int64)
+            self.steps[ids] = 0
+            self.residual[ids] = 0.0
+
+    def due(self) -> np.ndarray:
+        """``(B,)`` bool: the environments that take a new residual at this step."""
+        return self.steps % self.hold == 0
+
+    def take(self, new: np.ndarray) -> np.ndarray:
+        """Store ``new`` ``(B, N, 2)`` where :meth:`due`, count one step for every environment; return the held residuals."""
+        fresh = self.due()
+        self.residual[fresh] = new[fresh]
+        self.steps += 1
+        return self.residual
+
+
 class ModelPolicy:
     """A trained stable-baselines3 model as a :class:`baselines` policy (batched over ``(B, N)``).
+
+    The model acts in its training units (actions normalised by the training scenario's torque limit
+    ``train_torque_limit``); its output is converted to the evaluation environment's units, so it
+    applies the same wheel torques whether the environment takes normalised actions or N·m, and
+    whatever that environment's torque limit (which the environment then enforces).
 
     :param predict: maps a ``(B·N, D')`` float32 array of normalised observations to ``(B·N, 2)`` actions
         in ``[−1, 1]`` (deterministic).
     :param obs_mean, obs_var, clip_obs, epsilon: the observation normalisation used in training
         (``None`` mean: no normalisation).
-    :param base: the base policy for residual models (``None`` for models trained from scratch).
+    :param base: the base policy for residual models (``None`` for models trained from scratch), acting in
+        the training units (normalised actions, ``train_torque_limit``).
     :param alpha: residual scale.
     :param observe_base_action: whether the model observes ``a_base``.
-    :param action_low, action_high: the environment's action box.
+    :param train_torque_limit: the torque [N·m] that one training action unit stands for.
+    :param env_action_mode: the evaluation environment's ``action_mode`` (``"normalized"`` or ``"physical"``).
+    :param env_torque_limit: the evaluation environment's torque limit [N·m] (may be ``inf`` in physical mode).
     :param hold: residual models: a new residual every ``hold`` steps, held in between (as in training).
     """
 
@@ -63,29 +115,38 @@ class ModelPolicy:
         base: Any | None,
         alpha: float,
         observe_base_action: bool,
-        action_low: float,
-        action_high: float,
+        train_torque_limit: float,
+        env_action_mode: str,
+        env_torque_limit: float,
         hold: int = 1,
     ) -> None:
-        if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
-            raise ValueError(f"hold must be an integer >= 1, got {hold!r}")
-        self.hold = hold
-        self._calls = np.zeros(0, dtype=np.int64)  # calls since each environment's reset
-        self._a_res = np.zeros((0, 0, 2))
+        if not (math.isfinite(train_torque_limit) and train_torque_limit > 0):
+            raise ValueError(f"train_torque_limit must be finite and > 0 N·m, got {train_torque_limit!r}")
+        if env_action_mode not in ("normalized", "physical"):
+            raise ValueError(f"env_action_mode must be 'normalized' or 'physical', got {env_action_mode!r}")
+        if env_action_mode == "normalized" and not (math.isfinite(env_torque_limit) and env_torque_limit > 0):
+            raise ValueError(f"a normalised environment needs a finite torque limit > 0, got {env_torque_limit!r}")
+        self.holder = ResidualHold(hold)
+        self.hold = self.holder.hold
         self._predict = predict
         self._mean, self._var, self._clip, self._eps = obs_mean, obs_var, clip_obs, epsilon
         self.base = base
         self.alpha = alpha
         self.observe_base_action = observe_base_action
-        self.low, self.high = action_low, action_high
+        self.train_torque_limit = float(train_torque_limit)
+        self.env_action_mode = env_action_mode
+        if env_action_mode == "physical":
+            self._to_env = self.train_torque_limit  # training unit -> N·m
+        elif env_torque_limit == self.train_torque_limit:
+            self._to_env = None  # the training units themselves: no conversion (bit for bit)
+        else:
+            self._to_env = self.train_torque_limit / float(env_torque_limit)
 
     def reset(self, batch_size: int, env_ids: np.ndarray | None = None) -> None:
         if self.base is not None:
             self.base.reset(batch_size, env_ids)
-        if self._calls.shape[0] != batch_size or env_ids is None:
-            self._calls = np.zeros(batch_size, dtype=np.int64)
-        else:
-            self._calls[np.asarray(env_ids, dtype=np.int64)] = 0
+        n = self.holder.residual.shape[1] if self.holder.residual.ndim == 3 else 0
+        self.holder.reset(batch_size, n, env_ids)
 
     def _normalise(self, x: np.ndarray) -> np.ndarray:
         if self._mean is None:
@@ -99,19 +160,20 @@ class ModelPolicy:
             x = augment_observation(obs, a_base) if self.observe_base_action else obs.astype(np.float32)
         else:
             a_base, x = None, obs.astype(np.float32)
-        if self._calls.shape[0] != B:
-            self._calls = np.zeros(B, dtype=np.int64)
-        if self._a_res.shape[:2] != (B, N):
-            self._a_res = np.zeros((B, N, 2))
-        fresh = self._calls % self.hold == 0  # a new residual every `hold` steps of each environment
+        if self.holder.residual.shape[:2] != (B, N):
+            self.holder.reset(B, N)
+        new = np.zeros((B, N, 2))
+        fresh = self.holder.due()
         if fresh.any():
             new = np.asarray(self._predict(self._normalise(x.reshape(B * N, -1)))).reshape(B, N, 2)
-            self._a_res[fresh] = new[fresh]
-        self._calls += 1
-        a = self._a_res
+        a = self.holder.take(new)
         if a_base is not None:
-            return compose_residual(a_base, a, self.alpha, self.low, self.high)
-        return np.clip(a * self.high, self.low, self.high).astype(np.float32)
+            out = compose_residual(a_base, a, self.alpha, -1.0, 1.0)
+        else:
+            out = np.clip(a, -1.0, 1.0).astype(np.float32)
+        if self._to_env is None:
+            return out
+        return out.astype(np.float64) * self._to_env  # float64: N·m = the normalised path's torque, bit for bit
 
 
 def load_model_policy(path: str | Path, env_config: Any) -> ModelPolicy:
@@ -146,13 +208,20 @@ def load_model_policy(path: str | Path, env_config: Any) -> ModelPolicy:
     if stats.is_file():
         with np.load(stats) as z:
             mean, var, clip_obs, eps = z["mean"], z["var"], float(z["clip_obs"]), float(z["epsilon"])
+    train_cfg = make_config(cfg["scenario"])
+    if train_cfg.action_mode != "normalized" or not math.isfinite(train_cfg.torque_limit):
+        raise ValueError(
+            f"{path} was trained on {cfg['scenario']!r} in {train_cfg.action_mode!r} action mode with torque limit "
+            f"{train_cfg.torque_limit}; only models trained with normalised actions and a finite limit can be loaded"
+        )
     base = None
     if cfg["mode"] == "residual":
         from . import make_policy
 
-        base = make_policy(cfg["base_policy"], env_config)
-    low = -1.0 if env_config.action_mode == "normalized" else -env_config.torque_limit
-    high = -low
+        # the controller acts in the model's training units: normalised by the training torque limit
+        base = make_policy(
+            cfg["base_policy"], make_config(env_config, action_mode="normalized", torque_limit=train_cfg.torque_limit)
+        )
     return ModelPolicy(
         predict,
         obs_mean=mean,
@@ -162,7 +231,8 @@ def load_model_policy(path: str | Path, env_config: Any) -> ModelPolicy:
         base=base,
         alpha=float(cfg["alpha"]),
         observe_base_action=bool(cfg["observe_base_action"]),
-        action_low=low,
-        action_high=high,
+        train_torque_limit=float(train_cfg.torque_limit),
+        env_action_mode=env_config.action_mode,
+        env_torque_limit=float(env_config.torque_limit),
         hold=int(cfg.get("residual_hold", 1)) if cfg["mode"] == "residual" else 1,
     )

@@ -233,6 +233,28 @@ class BatchedEnv:
         infos["episode"] = episode
         return obs, res.reward, res.terminated, res.truncated, infos
 
+    def restart(self, env_ids: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Start a new episode now in environments ``env_ids``, exactly as an automatic reset does.
+
+        Each continues its own generator; the other environments are untouched. A wrapper uses it to
+        keep per-environment phases aligned (e.g. a held residual whose environment ended mid-hold).
+
+        :param env_ids: indices of the environments to restart.
+        :returns: the observations of every environment ``(B, N, D)`` float32 (new ones at ``env_ids``).
+        :raises ValueError: an index outside ``[0, B)``.
+        :raises RuntimeError: before the first :meth:`reset`.
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before restart()")
+        ids = np.unique(np.asarray(env_ids, dtype=np.int64).reshape(-1))
+        if ids.size and (ids[0] < 0 or ids[-1] >= self.num_envs):
+            raise ValueError(f"env_ids must be in [0, {self.num_envs - 1}], got {ids.tolist()}")
+        if not ids.size:
+            return self.engine.last.obs
+        self.engine.robot_state = self.engine.robot_state.copy()  # keep arrays handed out in infos intact
+        self._clear_stats(ids)
+        return self.engine.reset([self._rngs[j] for j in ids], env_ids=ids).obs  # type: ignore[misc]
+
     # ------------------------------------------------------------------------------------------
     def _clear_stats(self, ids: slice | np.ndarray) -> None:
         for a in (self._ep_return, self._ep_err_sum, self._ep_sync_sum, self._ep_err_max):

@@ -27,3 +27,12 @@ def test_shipped_residual_model_runs_one_episode():
     assert m["final_position_error"] < 0.1  # it still reaches the formation (the README reports the exact numbers)
     again = run_episodes(cfg, load_policy(str(MODEL), cfg), [100])
     np.testing.assert_array_equal(trace.position_error, again.position_error)  # deterministic
+
+
+def test_shipped_model_acts_the_same_in_physical_action_mode():
+    """Unlimited torques in N·m: the same torques as in normalised mode (not a correction 30x too small)."""
+    normalised = make_config("mismatch", horizon=0.5)
+    physical = make_config("mismatch", horizon=0.5, action_mode="physical", torque_limit=float("inf"))
+    a = run_episodes(normalised, load_policy(str(MODEL), normalised), [101])
+    b = run_episodes(physical, load_policy(str(MODEL), physical), [101])
+    np.testing.assert_array_equal(a.torque, b.torque)

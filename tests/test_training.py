@@ -166,3 +166,97 @@ def test_learning_curve_reports_episode_length_and_early_end_rate(tmp_path):
         rows = list(csv.DictReader(f))
     assert float(rows[0]["episode_length"]) == 1050.0 and float(rows[0]["early_end_rate"]) == 0.5
     assert recorded["formation/episode_length"] == 1050.0 and recorded["formation/early_end_rate"] == 0.5
+
+
+def _state_policy(x):
+    """A deterministic stand-in for a trained network: the residual depends on the observation."""
+    return np.tanh(3.0 * x[:, :2])
+
+
+def _hold_setting():
+    from baselines.residual import ModelPolicy
+
+    cfg = BatchedEnv(1, "paper", horizon=0.5, init_position_noise=0.05, max_position_error=0.34).config
+
+    def evaluation_policy():
+        return ModelPolicy(_state_policy, obs_mean=None, obs_var=None, clip_obs=10.0, epsilon=1e-8,
+                           base=make_policy("synchronous", cfg), alpha=0.2, observe_base_action=True,
+                           train_torque_limit=cfg.torque_limit, env_action_mode="normalized",
+                           env_torque_limit=cfg.torque_limit, hold=4)  # fmt: skip
+
+    trace = run_episodes(cfg, evaluation_policy(), list(range(12)))
+    steps = trace.valid.sum(axis=0) - 1
+    ended_mid_hold = [s for s in range(12) if trace.terminated[s] and steps[s] % 4 != 0]
+    never_ended = [s for s in range(12) if not trace.terminated[s]]
+    assert ended_mid_hold and never_ended  # the setting exercises both cases
+    return cfg, evaluation_policy, ended_mid_hold[0], never_ended[0]
+
+
+def test_residual_hold_keeps_each_environments_phase_through_a_partial_reset():
+    """An environment ending mid-hold must not pull the others out of phase; training = evaluation."""
+    cfg, evaluation_policy, a, b = _hold_setting()
+    env = BatchedEnv(2, cfg)
+    res = ResidualBatchedEnv(env, make_policy("synchronous", cfg), alpha=0.2, hold=4)
+    inner_errors, phases = [], []
+    original = env.step
+
+    def recording_step(actions):
+        out = original(actions)
+        inner_errors.append(out[-1]["position_error"][1].copy())  # env b, before any reset
+        return out
+
+    env.step = recording_step
+    obs, _ = res.reset(seed=[a, b])
+    ended_a = False
+    for _ in range(cfg.max_steps // 4):
+        phases.append(env.engine.step_count.copy())
+        obs, rew, term, trunc, info = res.step(_state_policy(obs.reshape(8, -1)).reshape(2, 4, 2))
+        ended_a |= bool(term[0])
+        assert np.array_equal(info["final_observation"][~info["reset_mask"]], obs[~info["reset_mask"]])
+    assert ended_a
+    assert all(np.all(p % 4 == 0) for p in phases), phases  # every learner step starts at phase 0, per env
+    reference = run_episodes(cfg, evaluation_policy(), [b]).position_error[1:, 0]
+    np.testing.assert_array_equal(np.array(inner_errors), reference[: len(inner_errors)])
+    assert res.robot_steps < len(inner_errors) * 2 * 4  # the idle steps of the env that ended are not counted
+
+
+def test_final_observation_keeps_the_batched_env_contract():
+    """Not reset: equal to obs. Reset: the last observation with the controller's action on it."""
+    env = BatchedEnv(2, "paper", horizon=0.05)  # 10 steps
+    res = ResidualBatchedEnv(env, make_policy("synchronous", env.config), alpha=0.2)
+    probe = make_policy("synchronous", env.config)
+    obs, _ = res.reset(seed=0)
+    probe.reset(2)
+    probe(obs[..., :29])
+    for k in range(10):
+        obs, _, _, _, info = res.step(np.zeros((2, 4, 2)))
+        if k < 9:
+            np.testing.assert_array_equal(info["final_observation"], obs)
+            probe(obs[..., :29])
+    assert info["reset_mask"].all()
+    final = info["final_observation"]
+    np.testing.assert_array_equal(final[..., 29:], probe(final[..., :29]))  # a_base of the final observation
+    assert not np.array_equal(final[..., 29:], info["base_action"])  # not the previous step's
+
+
+@pytest.mark.parametrize("mode", ["residual", "scratch"])
+def test_a_model_applies_the_same_torques_in_normalised_and_physical_action_mode(tmp_path, mode):
+    cfg = TrainConfig(name=mode, out_dir=str(tmp_path), mode=mode, total_timesteps=256, num_envs=1, n_steps=32,
+                      batch_size=64, n_epochs=1, checkpoint_every=0, progress=False)  # fmt: skip
+    model = str(train(cfg) / "model.zip")
+    normalised = BatchedEnv(1, "mismatch", horizon=0.5).config
+
+    def loaded(env_cfg):
+        policy = load_policy(model, env_cfg)
+        if mode == "residual":  # a non-zero residual (the freshly trained one is still ~0)
+            policy._predict = lambda x: np.tanh(x[:, :2])
+        return policy
+
+    runs = [run_episodes(normalised, loaded(normalised), [101])]
+    for limit in (float("inf"), normalised.torque_limit):
+        physical = BatchedEnv(1, "mismatch", horizon=0.5, action_mode="physical", torque_limit=limit).config
+        runs.append(run_episodes(physical, loaded(physical), [101]))
+    for other in runs[1:]:
+        np.testing.assert_array_equal(other.torque, runs[0].torque)
+        np.testing.assert_array_equal(other.position_error, runs[0].position_error)
+    assert np.abs(runs[0].torque).max() > 0.1  # the models do act

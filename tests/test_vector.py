@@ -165,3 +165,16 @@ def test_diverged_environment_is_reset_and_the_others_stay_finite():
     assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
     obs, rew, term, _, info = env.step(np.zeros((2, 4, 2)))
     assert not term.any() and np.all(np.isfinite(obs)) and np.all(np.isfinite(env._ep_err_sum))
+
+
+def test_restart_starts_a_new_episode_in_the_chosen_environments_only():
+    env = BatchedEnv(2, horizon=0.5)
+    first, _ = env.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = env.step(np.full((2, 4, 2), 0.3))
+    again = env.restart([0])
+    np.testing.assert_array_equal(again[0], first[0])  # paper: no reset noise, the same initial observation
+    np.testing.assert_array_equal(again[1], obs[1])
+    assert env.engine.step_count.tolist() == [0, 3]
+    with pytest.raises(ValueError, match="env_ids"):
+        env.restart([2])

@@ -57,6 +57,12 @@ CURVE_KEYS = ("team_return", "team_mean_position_error", "team_mean_sync_error",
               "episode_length", "early_end_rate")  # fmt: skip
 
 
+def _robot_steps(venv: Any, learner_slot_steps: int) -> int:
+    """Robot-steps taken for the transitions so far (``ResidualBatchedEnv.robot_steps`` where there is one)."""
+    inner = getattr(getattr(venv, "venv", None), "batched_env", None)
+    return int(inner.robot_steps) if isinstance(inner, ResidualBatchedEnv) else int(learner_slot_steps)
+
+
 def _hold(cfg: TrainConfig) -> int:
     """Environment steps per learner step (the residual hold; 1 from scratch)."""
     return cfg.residual_hold if cfg.mode == "residual" else 1
@@ -156,8 +162,9 @@ class TrainingMonitor(BaseCallback):
 
     @property
     def robot_steps(self) -> int:
-        """Robot-steps so far: learner steps × the residual hold (environment steps per learner step)."""
-        return self.num_timesteps * _hold(self.cfg)
+        """Robot-steps so far: counted by the residual wrapper (a transition cut by an episode end spans
+        fewer than ``hold`` steps), else one per slot and learner step."""
+        return _robot_steps(self.venv, self.num_timesteps)
 
     def _on_step(self) -> bool:
         for k, info in enumerate(self.locals["infos"]):
@@ -168,7 +175,7 @@ class TrainingMonitor(BaseCallback):
                 self.stats.append(stats)
                 self.episodes += 1
         if self.pbar is not None:
-            self.pbar.update(self.training_env.num_envs * _hold(self.cfg))
+            self.pbar.update(self.robot_steps - self.pbar.n)
         if self.robot_steps >= self.next_log:
             self._log_row()
             self.next_log += self.cfg.log_every
@@ -223,12 +230,13 @@ def train(cfg: TrainConfig) -> Path:
     seed_training_env(venv, cfg)  # after the model: SB3's set_random_seed has just reseeded the envs with seed + j
     monitor = TrainingMonitor(cfg, venv, venv.venv.n_robots)
     t0 = time.time()
-    learner_steps = -(-cfg.total_timesteps // _hold(cfg))  # the budget stays in robot-steps whatever the hold
+    # the budget in learner steps of up to `hold` robot-steps each; summary.json reports the robot-steps taken
+    learner_steps = -(-cfg.total_timesteps // _hold(cfg))
     model.learn(total_timesteps=learner_steps, callback=monitor, tb_log_name="tb", progress_bar=False)
     wall = time.time() - t0
     save_obs_rms(venv, run / OBS_RMS_FILE)
     model.save(run / "model.zip")
-    summary = {"timesteps": int(model.num_timesteps) * _hold(cfg), "wall_s": round(wall, 1), "episodes": monitor.episodes,
+    summary = {"timesteps": _robot_steps(venv, int(model.num_timesteps)), "wall_s": round(wall, 1), "episodes": monitor.episodes,
                "stopped_by_time_budget": bool(model.num_timesteps < learner_steps)}  # fmt: skip
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     venv.close()
