@@ -260,3 +260,27 @@ def test_a_model_applies_the_same_torques_in_normalised_and_physical_action_mode
         np.testing.assert_array_equal(other.torque, runs[0].torque)
         np.testing.assert_array_equal(other.position_error, runs[0].position_error)
     assert np.abs(runs[0].torque).max() > 0.1  # the models do act
+
+
+def test_scratch_exploration_is_scaled_to_the_plant():
+    """From scratch the initial policy is zero torques plus small noise, not a constant torque bias plus
+    noise of 0.37 of the torque limit that loses 15-30x the return of doing nothing."""
+    import math
+
+    import torch
+
+    from baselines.seeds import VALIDATION_SEEDS
+    from training.initial_policy import _analytic_return, initial_policy_return
+    from training.train import _make_model, make_training_env
+
+    cfg = TrainConfig(scenario="paper", mode="scratch", num_envs=1, batch_size=128, progress=False)
+    assert cfg.log_std_init == -3.0 and TrainConfig().log_std_init == -1.0  # residual unchanged
+    venv = make_training_env(cfg)
+    model = _make_model(cfg, venv)
+    obs = venv.reset()
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], 0.0)
+    std = model.policy.get_distribution(torch.as_tensor(obs)).distribution.stddev
+    np.testing.assert_allclose(std.detach().numpy(), math.exp(-3.0), rtol=1e-6)
+    seeds = list(VALIDATION_SEEDS[:1])
+    zero = _analytic_return("paper", "zero", seeds)
+    assert initial_policy_return(cfg, seeds) > 4.0 * zero  # returns are negative: at most 4x worse

@@ -12,10 +12,13 @@ from typing import Any
 
 from baselines.seeds import TRAIN_SEED_STRIDE
 
-__all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES"]
+__all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES", "DEFAULT_LOG_STD_INIT"]
 
 ALGOS = ("ppo", "sac")
 MODES = ("residual", "scratch")
+#: default ``log_std_init`` per mode: the residual's noise is scaled by alpha already (0.2·e^-1 = 0.07 of the
+#: torque limit); from scratch e^-3 = 0.05 of it (e^-1 = 0.37 loses 15x the return of zero torques on paper)
+DEFAULT_LOG_STD_INIT = {"residual": -1.0, "scratch": -3.0}
 
 
 def _f(default: Any, help: str, **kw: Any) -> Any:
@@ -51,7 +54,11 @@ class TrainConfig:
     learning_rate: float = _f(3e-4, "optimizer learning rate")
     gamma: float = _f(0.99, "discount factor")
     net_arch: list = _f([64, 64], "hidden layer sizes of the actor and critic (e.g. --net-arch 64 64)")
-    log_std_init: float = _f(-1.0, "initial log std of the Gaussian policy (PPO); SAC learns it from the start")
+    log_std_init: float | None = _f(
+        None,
+        "initial log std of the Gaussian policy, in action units (default: -1 residual, i.e. alpha*0.37 of the "
+        "torque limit; -3 from scratch, 0.05 of it: noise scaled to the plant, see the README)",
+    )
     n_steps: int = _f(128, "PPO: steps per slot per rollout")
     batch_size: int = _f(2048, "PPO: minibatch size; SAC: batch size")
     n_epochs: int = _f(5, "PPO: epochs per rollout")
@@ -96,11 +103,19 @@ class TrainConfig:
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
         if not self.net_arch or any(not isinstance(h, int) or h < 1 for h in self.net_arch):
             raise ValueError(f"net_arch must be a non-empty list of positive integers, got {self.net_arch!r}")
+        self._check_and_resolve()
+
+    def _check_and_resolve(self) -> None:
+        """The checks that tie fields together, and the mode-dependent defaults."""
         if self.num_envs > TRAIN_SEED_STRIDE:
             raise ValueError(
                 f"num_envs must be <= {TRAIN_SEED_STRIDE} (each training seed owns {TRAIN_SEED_STRIDE} environment "
                 f"streams), got {self.num_envs}"
             )
+        if self.log_std_init is None:
+            object.__setattr__(self, "log_std_init", DEFAULT_LOG_STD_INIT[self.mode])
+        elif not math.isfinite(self.log_std_init):
+            raise ValueError(f"log_std_init must be finite, got {self.log_std_init!r}")
         if not self.name:
             object.__setattr__(self, "name", f"{self.algo}_{self.mode}_{self.scenario}_s{self.seed}")
 
@@ -153,6 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument(flag, type=int, nargs="+", default=default, help=help_)
         elif f.name == "algo":
             p.add_argument(flag, choices=ALGOS, default=default, help=help_)
+        elif f.name == "log_std_init":
+            p.add_argument(flag, type=float, default=None, help=help_)
         elif f.name == "mode":
             p.add_argument(flag, choices=MODES, default=default, help=help_)
         else:

@@ -133,10 +133,9 @@ def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
         with torch.no_grad():  # start with a small exploration noise, like PPO's log_std_init
             model.actor.log_std.weight.zero_()
             model.actor.log_std.bias.fill_(cfg.log_std_init)
-    if cfg.mode == "residual":
-        with torch.no_grad():  # the residual starts at zero: training starts from the baseline
-            last.weight.zero_()
-            last.bias.zero_()
+    with torch.no_grad():  # the mean starts at zero: residual -> the baseline; scratch -> zero torques
+        last.weight.zero_()  # (scratch: a non-zero initial mean is a constant torque, which the plant integrates twice)
+        last.bias.zero_()
     return model
 
 
