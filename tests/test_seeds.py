@@ -4,10 +4,12 @@ import pytest
 
 import baselines.evaluate as evaluate_cli
 from baselines.evaluate import parse_seeds
-from baselines.seeds import (
+from sync_formation_env.seeds import (
     DEFAULT_EVAL_SEEDS,
+    MAX_TRAIN_SEEDS,
     TEST_SEEDS,
     TRAIN_SEED_OFFSET,
+    TRAINING_STREAM_RANGE,
     VALIDATION_SEEDS,
     check_disjoint_from_training,
     training_stream_seeds,
@@ -16,21 +18,21 @@ from sync_formation_env.vector import BatchedEnv, episode_seeds
 
 
 def test_streams_are_disjoint_across_training_seeds_and_from_evaluation_sets():
-    streams = [set(training_stream_seeds(s, 1000)) for s in range(5)]
-    for a in range(5):
-        for b in range(a + 1, 5):
-            assert not streams[a] & streams[b]
-    everything = set().union(*streams)
-    assert min(everything) == TRAIN_SEED_OFFSET
+    streams = [training_stream_seeds(s, 1000) for s in range(MAX_TRAIN_SEEDS)]  # every allowed seed, widest batch
+    everything = {x for st in streams for x in st}
+    assert len(everything) == MAX_TRAIN_SEEDS * 1000  # no two training seeds share a stream
+    assert min(everything) == TRAIN_SEED_OFFSET and everything == set(TRAINING_STREAM_RANGE)
     for eval_set in (VALIDATION_SEEDS, TEST_SEEDS, parse_seeds(DEFAULT_EVAL_SEEDS), parse_seeds("100-109")):
         assert not everything & set(eval_set)
         check_disjoint_from_training(eval_set)
     assert not set(VALIDATION_SEEDS) & set(TEST_SEEDS)
-    assert set(parse_seeds(DEFAULT_EVAL_SEEDS)) <= set(VALIDATION_SEEDS)
+    assert not set(parse_seeds(DEFAULT_EVAL_SEEDS)) & (set(VALIDATION_SEEDS) | set(TEST_SEEDS))
     with pytest.raises(ValueError, match="training streams"):
         check_disjoint_from_training([5, TRAIN_SEED_OFFSET + 3])
     with pytest.raises(ValueError, match="num_envs"):
         training_stream_seeds(0, 1001)
+    with pytest.raises(ValueError, match="training seed"):
+        training_stream_seeds(MAX_TRAIN_SEEDS, 1)
 
 
 def test_evaluate_cli_default_seeds_are_not_training_episodes(monkeypatch, tmp_path):
@@ -84,3 +86,5 @@ def test_train_config_refuses_overlapping_streams():
         TrainConfig(num_envs=1001)
     with pytest.raises(ValueError, match="seed"):
         TrainConfig(seed=-1)
+    with pytest.raises(ValueError, match="test seeds"):
+        TrainConfig(seed=MAX_TRAIN_SEEDS)

@@ -269,7 +269,7 @@ def test_scratch_exploration_is_scaled_to_the_plant():
 
     import torch
 
-    from baselines.seeds import VALIDATION_SEEDS
+    from sync_formation_env.seeds import VALIDATION_SEEDS
     from training.initial_policy import _analytic_return, initial_policy_return
     from training.train import _make_model, make_training_env
 

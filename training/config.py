@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from baselines.seeds import TRAIN_SEED_STRIDE
+from sync_formation_env.seeds import MAX_TRAIN_SEEDS, TRAIN_SEED_STRIDE
 
 __all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES", "DEFAULT_LOG_STD_INIT"]
 
@@ -112,6 +112,8 @@ class TrainConfig:
                 f"num_envs must be <= {TRAIN_SEED_STRIDE} (each training seed owns {TRAIN_SEED_STRIDE} environment "
                 f"streams), got {self.num_envs}"
             )
+        if self.seed >= MAX_TRAIN_SEEDS:
+            raise ValueError(f"seed must be < {MAX_TRAIN_SEEDS} (its environment streams would reach the test seeds)")
         if self.log_std_init is None:
             object.__setattr__(self, "log_std_init", DEFAULT_LOG_STD_INIT[self.mode])
         elif not math.isfinite(self.log_std_init):

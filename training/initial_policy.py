@@ -20,7 +20,7 @@ import numpy as np
 
 from baselines import make_policy
 from baselines.rollout import run_episodes
-from baselines.seeds import VALIDATION_SEEDS
+from sync_formation_env.seeds import VALIDATION_SEEDS
 
 from .config import ALGOS, MODES, TrainConfig
 
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--algo", default="ppo", choices=ALGOS)
     p.add_argument("--mode", default="scratch", choices=MODES)
     p.add_argument("--log-std-init", type=float, nargs="+", default=[None], help="initial log std(s) to compare")
-    p.add_argument("--seeds", type=int, default=5, help="how many validation seeds (from 100)")
+    p.add_argument("--seeds", type=int, default=5, help="how many validation seeds (the first of VALIDATION_SEEDS)")
     args = p.parse_args(argv)
     if not 1 <= args.seeds <= len(VALIDATION_SEEDS):
         p.error(f"--seeds must be in [1, {len(VALIDATION_SEEDS)}]")

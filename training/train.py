@@ -10,9 +10,9 @@ baseline. Outputs under ``<out_dir>/<name>/``: ``config.json`` (the exact config
 (learning curve), ``tb/`` (TensorBoard), ``checkpoints/``, ``summary.json``.
 
 Training environment ``j`` of run ``seed`` is seeded with ``1_000_000 + 1000·seed + j``
-(:func:`baselines.seeds.training_stream_seeds`), after SB3 has built the model (its
+(:func:`sync_formation_env.seeds.training_stream_seeds`), after SB3 has built the model (its
 ``set_random_seed`` would otherwise reseed the environments with ``seed + j``); evaluation seeds lie
-below 1 000 000 (:mod:`baselines.seeds`).
+below 1 000 000 (:mod:`sync_formation_env.seeds`).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from tqdm.auto import tqdm
 
 from baselines import make_policy
 from baselines.residual import OBS_RMS_FILE
-from baselines.seeds import TRAIN_SEED_OFFSET, training_stream_seeds
+from sync_formation_env.seeds import TRAIN_SEED_OFFSET, training_stream_seeds
 from sync_formation_env.vector import BatchedEnv
 
 from .config import TrainConfig, parse_args
