@@ -1,14 +1,25 @@
 """The residual-RL experiment, end to end and resumable.
 
-    python -m training.experiment --out runs/experiment
+    python -m training.experiment --out runs/experiment                 # train, validate
+    python -m training.experiment --out runs/experiment --final-test    # ... and the final table, once
 
 1. trains, for every scenario × mode (residual, scratch) × training seed, one model with the same
    algorithm and wall-clock budget (``--jobs`` runs in parallel; a run whose ``model.zip`` exists is
    skipped, so an interrupted experiment resumes where it stopped);
-2. evaluates every model and the analytic policies (``synchronous``, ``uncoupled``) on the same held-out
-   episode seeds (``--eval-seeds``, disjoint from the training environments' seeds);
-3. writes ``results.json``, ``results.md`` (mean ± 95% CI over training seeds, Student t) and
-   ``learning_curves.png`` into ``--out``.
+2. **validation** (every choice): evaluates every model and the analytic policies on the validation
+   seeds (``--validation-seeds``, default :data:`~sync_formation_env.seeds.VALIDATION_SEEDS`); with
+   ``--select-checkpoint`` each run's model is the checkpoint (or final model) with the lowest
+   validation RMS position error. Writes ``selection.json``, ``validation.json``, ``validation.md``;
+3. **test** (``--final-test``, once): evaluates the selected models and the analytic policies on the
+   test seeds (``--test-seeds``, default :data:`~sync_formation_env.seeds.TEST_SEEDS`), which no
+   selection reads; writes ``results.json``, ``results.md`` and refuses to run a second time on the
+   same folder (``test_used.json``) — a test set looked at twice is a validation set;
+4. writes ``learning_curves.png``.
+
+Tables: learned policies mean ± 95% CI over training seeds (Student t) of each seed's mean over the
+episodes; analytic policies over the episodes; and **paired per-episode differences** of each learned
+policy against both ``synchronous`` and ``uncoupled`` (the same episode seeds: mean difference ± 95%
+CI over episodes, and on how many episodes the learned policy is better).
 """
 
 from __future__ import annotations
@@ -29,12 +40,16 @@ from baselines.evaluate import parse_seeds
 from baselines.metrics import episode_metrics, t_half_width
 from baselines.rollout import run_episodes
 from sync_formation_env.scenarios import make_config, scenario_names
+from sync_formation_env.seeds import TEST_SEEDS, VALIDATION_SEEDS, check_disjoint_from_training
 
 from .config import ALGOS, MODES
 
 __all__ = ["main"]
 
 METRICS = ("rms_position_error", "rms_sync_error", "peak_sync_error", "final_position_error", "final_sync_error")
+REFERENCES = ("synchronous", "uncoupled")  #: the analytic policies every learned one is compared with, paired
+PAIRED_METRICS = ("rms_position_error", "rms_sync_error", "final_position_error")
+TEST_MARKER = "test_used.json"
 
 
 def _run_name(algo: str, mode: str, scenario: str, seed: int) -> str:
@@ -76,29 +91,115 @@ def _train_all(args: argparse.Namespace, out: Path) -> None:
                     raise SystemExit(f"training run {name} failed")
 
 
-def _evaluate_all(args: argparse.Namespace, out: Path) -> dict[str, Any]:
-    results: dict[str, Any] = {"eval_seeds": args.eval_seeds, "algo": args.algo, "total_timesteps": args.total_timesteps,
-                               "training_seeds": args.seeds, "scenarios": {}, "train_wall_s": {}}  # fmt: skip
+def _episodes(cfg: Any, policy_spec: str, seeds: list[int]) -> list[dict[str, float]]:
+    """Per-episode metrics of one policy (name or model file) on ``seeds``."""
+    return episode_metrics(run_episodes(cfg, load_policy(policy_spec, cfg), seeds))
+
+
+def _candidates(run: Path, with_checkpoints: bool) -> list[Path]:
+    """The final model and, optionally, every checkpoint of a run (with its ``obs_rms`` beside it)."""
+    out = [run / "model.zip"]
+    if with_checkpoints:
+        out += sorted((run / "checkpoints").glob("model_*.zip"), key=lambda p: int(p.stem.split("_")[1]))
+    return out
+
+
+def _select_models(args: argparse.Namespace, out: Path) -> dict[str, str]:
+    """Every run's model for the tables, chosen on the validation seeds only.
+
+    Without ``--select-checkpoint``: the final model. With it: the candidate (checkpoint or final model)
+    with the lowest mean validation RMS position error.
+
+    :returns: run name -> model path; also written to ``selection.json``.
+    """
+    chosen: dict[str, str] = {}
+    log: dict[str, Any] = {"seeds": list(args.validation_seeds), "criterion": "rms_position_error", "runs": {}}
+    for sc in args.scenarios:
+        cfg = make_config(sc)
+        for mode in args.modes:
+            for seed in args.seeds:
+                name = _run_name(args.algo, mode, sc, seed)
+                cands = _candidates(out / name, args.select_checkpoint)
+                if len(cands) == 1:
+                    chosen[name] = str(cands[0])
+                    continue
+                scores = {}
+                for c in cands:
+                    if c.parent.name == "checkpoints":  # a checkpoint's own observation statistics
+                        _stage_checkpoint(c)
+                    eps = _episodes(cfg, _model_file(str(c)), list(args.validation_seeds))
+                    scores[str(c)] = float(np.mean([e["rms_position_error"] for e in eps]))
+                chosen[name] = min(scores, key=scores.__getitem__)
+                log["runs"][name] = {"scores": scores, "chosen": chosen[name]}
+    log["chosen"] = chosen
+    (out / "selection.json").write_text(json.dumps(log, indent=2))
+    return chosen
+
+
+def _stage_checkpoint(ckpt: Path) -> None:
+    """Give a checkpoint the ``config.json`` and ``obs_rms.npz`` that loading a model expects beside it."""
+    import shutil
+
+    from baselines.residual import OBS_RMS_FILE
+
+    run = ckpt.parent.parent
+    steps = ckpt.stem.split("_")[1]
+    stage = ckpt.parent / f"eval_{steps}"
+    stage.mkdir(exist_ok=True)
+    shutil.copyfile(run / "config.json", stage / "config.json")
+    rms = ckpt.parent / f"obs_rms_{steps}.npz"
+    if rms.is_file():
+        shutil.copyfile(rms, stage / OBS_RMS_FILE)
+    if not (stage / "model.zip").is_file():
+        shutil.copyfile(ckpt, stage / "model.zip")
+
+
+def _model_file(path: str) -> str:
+    """The loadable file of a chosen model (a checkpoint is loaded from its staged folder)."""
+    p = Path(path)
+    if p.parent.name == "checkpoints":
+        return str(p.parent / f"eval_{p.stem.split('_')[1]}" / "model.zip")
+    return path
+
+
+def _evaluate_all(args: argparse.Namespace, out: Path, chosen: dict[str, str], seeds: list[int]) -> dict[str, Any]:
+    """Evaluate the chosen models and the analytic policies on ``seeds`` (no choice is made here)."""
+    results: dict[str, Any] = {"eval_seeds": list(seeds), "algo": args.algo, "total_timesteps": args.total_timesteps,
+                               "training_seeds": args.seeds, "models": chosen, "scenarios": {},
+                               "train_wall_s": {}}  # fmt: skip
     for path in sorted(out.glob("*/summary.json")):
         results["train_wall_s"][path.parent.name] = json.loads(path.read_text())["wall_s"]
     for sc in args.scenarios:
         cfg = make_config(sc)
         entries: dict[str, Any] = {}
-        for name in ("synchronous", "uncoupled"):
-            eps = episode_metrics(run_episodes(cfg, load_policy(name, cfg), args.eval_seeds))
+        refs = {name: _episodes(cfg, name, seeds) for name in REFERENCES}
+        for name, eps in refs.items():
             entries[name] = {"per_seed": None, **_aggregate([eps])}
         for mode in args.modes:
             per_seed = []
             for seed in args.seeds:
-                model = out / _run_name(args.algo, mode, sc, seed) / "model.zip"
-                per_seed.append(episode_metrics(run_episodes(cfg, load_policy(str(model), cfg), args.eval_seeds)))
+                model = _model_file(chosen[_run_name(args.algo, mode, sc, seed)])
+                per_seed.append(_episodes(cfg, model, seeds))
             entries[f"{args.algo}-{mode}"] = {
                 "per_seed": [{m: float(np.mean([e[m] for e in eps])) for m in METRICS} for eps in per_seed],
                 **_aggregate(per_seed),
+                "paired": {ref: _paired(per_seed, refs[ref]) for ref in REFERENCES},
             }
         results["scenarios"][sc] = entries
-        print(f"evaluated {sc}")
+        print(f"evaluated {sc} on {len(seeds)} episode seeds")
     return results
+
+
+def _paired(per_seed: list[list[dict[str, float]]], ref: list[dict[str, float]]) -> dict[str, Any]:
+    """Paired per-episode differences (learned − reference; learned: mean over training seeds per episode)."""
+    out: dict[str, Any] = {}
+    for m in PAIRED_METRICS:
+        learned = np.mean([[e[m] for e in eps] for eps in per_seed], axis=0)
+        base = np.array([e[m] for e in ref])
+        d = learned - base
+        out[m] = {"mean_diff": float(np.mean(d)), "ci95": t_half_width(d), "relative": float(np.mean(d) / np.mean(base)),
+                  "better_on": int(np.sum(d < 0)), "n": int(d.size)}  # fmt: skip
+    return out
 
 
 def _aggregate(groups: list[list[dict[str, float]]]) -> dict[str, Any]:
@@ -113,10 +214,11 @@ def _aggregate(groups: list[list[dict[str, float]]]) -> dict[str, Any]:
     return out
 
 
-def _write_table(results: dict[str, Any], out: Path) -> None:
+def _write_table(results: dict[str, Any], out: Path, stem: str, what: str) -> None:
+    seeds = results["eval_seeds"]
     lines = [
         f"Algorithm {results['algo'].upper()}, {len(results['training_seeds'])} training seeds, "
-        f"{results['total_timesteps']:,} robot-steps each; {len(results['eval_seeds'])} held-out episode seeds. "
+        f"{results['total_timesteps']:,} robot-steps each; {what}: {len(seeds)} episode seeds ({seeds[0]}–{seeds[-1]}). "
         "Learned policies: mean ± 95% CI over training seeds; analytic policies: over episodes.",
         "",
         "| scenario | policy | RMS e [m] | RMS ε [m] | peak ε [m] | final e [m] | final ε [m] |",
@@ -129,7 +231,16 @@ def _write_table(results: dict[str, Any], out: Path) -> None:
             rel = e["rms_position_error"]["mean"] / base - 1.0
             cells[0] += f" ({rel:+.0%})" if name != "synchronous" else ""
             lines.append(f"| {sc} | {name} | " + " | ".join(cells) + " |")
-    (out / "results.md").write_text("\n".join(lines) + "\n")
+    lines += ["", "Paired per-episode differences, learned − reference (mean ± 95% CI over episodes; relative to the "
+              "reference's mean; episodes on which the learned policy is better):", "",
+              "| scenario | policy | vs | Δ RMS e [m] | Δ RMS ε [m] | Δ final e [m] |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for sc, entries in results["scenarios"].items():
+        for name, e in entries.items():
+            for ref, p in e.get("paired", {}).items():
+                cells = [f"{p[m]['mean_diff']:+.4f} ± {p[m]['ci95']:.4f} ({p[m]['relative']:+.0%}; "
+                         f"{p[m]['better_on']}/{p[m]['n']})" for m in PAIRED_METRICS]  # fmt: skip
+                lines.append(f"| {sc} | {name} | {ref} | " + " | ".join(cells) + " |")
+    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
@@ -183,7 +294,25 @@ def main(argv: list[str] | None = None) -> None:
     )
     p.add_argument("--time-budget-s", type=float, default=math.inf, help="optional wall-clock cap per run [s]")
     p.add_argument("--jobs", type=int, default=2, help="training runs in parallel (one CPU core each)")
-    p.add_argument("--eval-seeds", type=parse_seeds, default=parse_seeds("100-109"), help="held-out episode seeds")
+    p.add_argument(
+        "--validation-seeds",
+        type=parse_seeds,
+        default=list(VALIDATION_SEEDS),
+        help="episode seeds of every choice (checkpoints, configurations); default: VALIDATION_SEEDS",
+    )
+    p.add_argument(
+        "--test-seeds",
+        type=parse_seeds,
+        default=list(TEST_SEEDS),
+        help="episode seeds of the final table, used once (--final-test); default: TEST_SEEDS",
+    )
+    p.add_argument(
+        "--select-checkpoint",
+        action="store_true",
+        help="choose each run's model among its checkpoints and final model on the validation seeds",
+    )
+    p.add_argument("--final-test", action="store_true",
+                   help="after validation, evaluate the chosen models once on the test seeds (results.md)")  # fmt: skip
     p.add_argument("--skip-training", action="store_true", help="only evaluate existing models")
     p.add_argument("--train-only", action="store_true", help="only train (evaluate later)")
     p.add_argument("train_args", nargs=argparse.REMAINDER, help="after '--': extra flags for training.train")
@@ -195,17 +324,35 @@ def main(argv: list[str] | None = None) -> None:
         p.error(f"unknown scenario(s) {unknown}; available: {', '.join(scenario_names())}")
     if args.jobs < 1 or not args.time_budget_s > 0 or args.total_timesteps < 1:
         p.error("--jobs and --total-timesteps must be >= 1 and --time-budget-s > 0")
+    try:
+        check_disjoint_from_training(args.validation_seeds, "--validation-seeds")
+        check_disjoint_from_training(args.test_seeds, "--test-seeds")
+    except ValueError as exc:
+        p.error(str(exc))
+    if set(args.validation_seeds) & set(args.test_seeds):
+        p.error("--validation-seeds and --test-seeds must be disjoint (choices must not see the test episodes)")
     out = Path(args.out)
+    if args.final_test and (out / TEST_MARKER).is_file():
+        p.error(f"the test seeds were already used for {out} ({out / TEST_MARKER}); a test set looked at twice "
+                "is a validation set — report results.md as it is, or start a new experiment folder")  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     if not args.skip_training:
         _train_all(args, out)
     if args.train_only:
         return
-    results = _evaluate_all(args, out)
-    (out / "results.json").write_text(json.dumps(results, indent=2))
-    _write_table(results, out)
-    _plot_curves(args, out, results)
-    print(f"wrote {out / 'results.md'}, {out / 'results.json'}, {out / 'learning_curves.png'}")
+    chosen = _select_models(args, out)  # every choice: validation seeds only
+    validation = _evaluate_all(args, out, chosen, list(args.validation_seeds))
+    (out / "validation.json").write_text(json.dumps(validation, indent=2))
+    _write_table(validation, out, "validation", "validation")
+    _plot_curves(args, out, validation)
+    written = ["validation.md", "validation.json", "selection.json", "learning_curves.png"]
+    if args.final_test:
+        (out / TEST_MARKER).write_text(json.dumps({"test_seeds": list(args.test_seeds), "models": chosen}, indent=2))
+        results = _evaluate_all(args, out, chosen, list(args.test_seeds))
+        (out / "results.json").write_text(json.dumps(results, indent=2))
+        _write_table(results, out, "results", "test (used once)")
+        written += ["results.md", "results.json"]
+    print("wrote " + ", ".join(str(out / f) for f in written))
 
 
 if __name__ == "__main__":
