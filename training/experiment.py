@@ -167,8 +167,11 @@ def _evaluate_all(args: argparse.Namespace, out: Path, chosen: dict[str, str], s
     results: dict[str, Any] = {"eval_seeds": list(seeds), "algo": args.algo, "total_timesteps": args.total_timesteps,
                                "training_seeds": args.seeds, "models": chosen, "scenarios": {},
                                "train_wall_s": {}}  # fmt: skip
+    results["train_robot_steps"] = {}
     for path in sorted(out.glob("*/summary.json")):
-        results["train_wall_s"][path.parent.name] = json.loads(path.read_text())["wall_s"]
+        summary = json.loads(path.read_text())
+        results["train_wall_s"][path.parent.name] = summary["wall_s"]
+        results["train_robot_steps"][path.parent.name] = summary.get("timesteps")
     for sc in args.scenarios:
         cfg = make_config(sc)
         entries: dict[str, Any] = {}
@@ -216,9 +219,15 @@ def _aggregate(groups: list[list[dict[str, float]]]) -> dict[str, Any]:
 
 def _write_table(results: dict[str, Any], out: Path, stem: str, what: str) -> None:
     seeds = results["eval_seeds"]
+    steps = [v for k, v in results.get("train_robot_steps", {}).items() if k in results["models"] and v]
+    budget = (
+        f"{min(steps):,}–{max(steps):,}"
+        if steps and min(steps) != max(steps)
+        else f"{(steps or [results['total_timesteps']])[0]:,}"
+    )
     lines = [
         f"Algorithm {results['algo'].upper()}, {len(results['training_seeds'])} training seeds, "
-        f"{results['total_timesteps']:,} robot-steps each; {what}: {len(seeds)} episode seeds ({seeds[0]}–{seeds[-1]}). "
+        f"{budget} robot-steps each; {what}: {len(seeds)} episode seeds ({seeds[0]}–{seeds[-1]}). "
         "Learned policies: mean ± 95% CI over training seeds; analytic policies: over episodes.",
         "",
         "| scenario | policy | RMS e [m] | RMS ε [m] | peak ε [m] | final e [m] | final ε [m] |",
