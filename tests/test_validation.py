@@ -95,6 +95,8 @@ def test_unlimited_torques_terminate_cleanly_when_state_blows_up():
         if any(term.values()):
             done = True
             break
-    assert done and infos["robot_0"]["termination_reason"] == "non_finite_state"
+    # the float64 state is still finite (speeds ~1e303): what overflowed is the float32 observation
+    assert done and np.isfinite(env.engine.robot_state).all()
+    assert infos["robot_0"]["termination_reason"] == "observation_overflow"
     obs, _ = env.reset(seed=0)
     assert all(np.isfinite(o).all() for o in obs.values())
