@@ -11,8 +11,8 @@ baseline. Outputs under ``<out_dir>/<name>/``: ``config.json`` (the exact config
 
 Training environment ``j`` of run ``seed`` is seeded with ``1_000_000 + 1000·seed + j``
 (:func:`sync_formation_env.seeds.training_stream_seeds`), after SB3 has built the model (its
-``set_random_seed`` would otherwise reseed the environments with ``seed + j``); evaluation seeds lie
-below 1 000 000 (:mod:`sync_formation_env.seeds`).
+``set_random_seed`` would otherwise reseed the environments with ``seed + j``). Those streams lie in
+``[1 000 000, 2 000 000)``, disjoint from every evaluation seed set (:mod:`sync_formation_env.seeds`).
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ __all__ = [
     "TRAIN_SEED_OFFSET",
     "CURVE_KEYS",
     "seed_training_env",
+    "ActorWarmupSAC",
     "main",
 ]
 
