@@ -10,9 +10,16 @@ import numpy as np
 from .config import RewardWeights
 from .errors import FormationErrors
 
-__all__ = ["RewardTerms", "compute_reward", "termination_penalty"]
+__all__ = [
+    "RewardTerms", "compute_reward", "termination_penalty", "worst_reward_where_non_finite", "NON_FINITE_TERM_REWARD",
+]  # fmt: skip
 
 _FAR_DEFAULT = 10.0  # [m] far-field distance of the bounded reward when the error bound is off
+
+#: each weighted term of the quadratic reward of a robot whose environment's state is not finite (and
+#: any term that overflowed to −inf or NaN): the worst reward, a large finite negative value, never 0
+#: (the best). The bounded reward uses each term's own lowest value instead.
+NON_FINITE_TERM_REWARD = -1e6
 
 
 class RewardTerms(NamedTuple):
@@ -74,3 +81,33 @@ def termination_penalty(w: RewardWeights, steps_left: np.ndarray, terminated: np
     :param terminated: which environments terminated this step ``(B,)``.
     """
     return np.where(terminated, w.worst_step_reward() * np.maximum(steps_left, 0), 0.0)
+
+
+def worst_reward_where_non_finite(terms: RewardTerms, state_finite: np.ndarray, w: RewardWeights) -> RewardTerms:
+    """Give a diverged environment the worst reward; keep every reward finite.
+
+    In environments whose state is not finite (``state_finite[b]`` false) every term with a non-zero
+    weight becomes its worst value for every robot (a term with weight 0 stays 0): the term's lowest
+    value for the bounded reward, :data:`NON_FINITE_TERM_REWARD` for the quadratic one. Elsewhere a
+    term that overflowed (−inf, or NaN from ``0·inf``) becomes that worst value too. Finite terms of
+    finite states are returned unchanged (the same arrays, no copy). The termination term is kept.
+
+    :param terms: the weighted terms, ``(B, N)`` each.
+    :param state_finite: ``(B,)`` bool, whether each environment's physical state is finite.
+    :param w: the reward weights.
+    """
+    if np.all(state_finite) and all(np.isfinite(np.add.reduce(t.reshape(-1))) for t in terms):
+        return terms  # the common case: nothing to do
+    if w.kind == "bounded":
+        worst = (-w.position * (1 + w.far_field), -w.sync * (1 + w.far_field), -w.effort)
+    else:
+        worst = (NON_FINITE_TERM_REWARD,) * 3
+    parts = []
+    for term, weight, low in zip((terms.position, terms.sync, terms.effort), (w.position, w.sync, w.effort), worst,
+                                 strict=True):  # fmt: skip
+        t = np.where(np.isfinite(term), term, low)
+        t[~state_finite] = low if weight != 0 else 0.0
+        parts.append(t)
+    total = parts[0] + parts[1] + parts[2]
+    total = np.where(np.isfinite(total), total, sum(worst))  # finite parts whose sum overflowed
+    return RewardTerms(total, *parts, terms.termination)

@@ -37,6 +37,7 @@ from typing import Any
 
 from .config import EnvConfig, RewardWeights
 from .scenarios import make_config
+from .seeds import TEST_SEEDS, VALIDATION_SEEDS
 
 __all__ = [
     "Task",
@@ -49,10 +50,6 @@ __all__ = [
     "task_ids",
 ]
 
-#: held-out evaluation episodes of every task (the final table; never used for a choice)
-TEST_SEEDS: tuple[int, ...] = tuple(range(2_000_000, 2_000_032))
-#: validation episodes of every task (checkpoint and hyper-parameter selection)
-VALIDATION_SEEDS: tuple[int, ...] = tuple(range(3_000_000, 3_000_016))
 
 _RESET_NOISE = {"init_position_noise": 0.05, "init_heading_noise": 0.05}
 

@@ -65,7 +65,7 @@ __all__ = ["BatchedEnv", "BatchedEnvLike", "EPISODE_KEYS", "episode_seeds"]
 #:   the robots' means of the per-robot values; ``team_max_position_error`` ``(B,)`` — their maximum;
 #: * ``termination_reason`` ``(B,)`` int — why it ended (0 ``""`` = truncation at the horizon).
 #:
-#: After a ``"non_finite_state"`` termination (only possible with unlimited torques) the error
+#: After a ``"non_finite_state"`` or ``"observation_overflow"`` termination (only possible with unlimited torques) the error
 #: statistics of that one episode are NaN or inf; the next episode starts from zero again.
 EPISODE_KEYS = (
     "return", "length", "mean_position_error", "mean_sync_error", "max_position_error",
@@ -234,6 +234,28 @@ class BatchedEnv:
         infos["final_observation"] = res.obs
         infos["episode"] = episode
         return obs, res.reward, res.terminated, res.truncated, infos
+
+    def restart(self, env_ids: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Start a new episode now in environments ``env_ids``, exactly as an automatic reset does.
+
+        Each continues its own generator; the other environments are untouched. A wrapper uses it to
+        keep per-environment phases aligned (e.g. a held residual whose environment ended mid-hold).
+
+        :param env_ids: indices of the environments to restart.
+        :returns: the observations of every environment ``(B, N, D)`` float32 (new ones at ``env_ids``).
+        :raises ValueError: an index outside ``[0, B)``.
+        :raises RuntimeError: before the first :meth:`reset`.
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before restart()")
+        ids = np.unique(np.asarray(env_ids, dtype=np.int64).reshape(-1))
+        if ids.size and (ids[0] < 0 or ids[-1] >= self.num_envs):
+            raise ValueError(f"env_ids must be in [0, {self.num_envs - 1}], got {ids.tolist()}")
+        if not ids.size:
+            return self.engine.last.obs
+        self.engine.robot_state = self.engine.robot_state.copy()  # keep arrays handed out in infos intact
+        self._clear_stats(ids)
+        return self.engine.reset([self._rngs[j] for j in ids], env_ids=ids).obs  # type: ignore[misc]
 
     # ------------------------------------------------------------------------------------------
     def _clear_stats(self, ids: slice | np.ndarray) -> None:

@@ -10,10 +10,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES"]
+from sync_formation_env.seeds import MAX_TRAIN_SEEDS, TRAIN_SEED_STRIDE
+
+__all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES", "DEFAULT_LOG_STD_INIT"]
 
 ALGOS = ("ppo", "sac")
 MODES = ("residual", "scratch")
+#: default ``log_std_init`` per mode: the residual's noise is scaled by alpha already (0.2·e^-1 = 0.07 of the
+#: torque limit); from scratch e^-3 = 0.05 of it (e^-1 = 0.37 loses 15x the return of zero torques on paper)
+DEFAULT_LOG_STD_INIT = {"residual": -1.0, "scratch": -3.0}
 
 
 def _f(default: Any, help: str, **kw: Any) -> Any:
@@ -52,7 +57,11 @@ class TrainConfig:
     learning_rate: float = _f(3e-4, "optimizer learning rate")
     gamma: float = _f(0.99, "discount factor")
     net_arch: list = _f([64, 64], "hidden layer sizes of the actor and critic (e.g. --net-arch 64 64)")
-    log_std_init: float = _f(-1.0, "initial log std of the Gaussian policy (PPO); SAC learns it from the start")
+    log_std_init: float | None = _f(
+        None,
+        "initial log std of the Gaussian policy, in action units (default: -1 residual, i.e. alpha*0.37 of the "
+        "torque limit; -3 from scratch, 0.05 of it: noise scaled to the plant, see the README)",
+    )
     n_steps: int = _f(128, "PPO: steps per slot per rollout")
     batch_size: int = _f(2048, "PPO: minibatch size; SAC: batch size")
     n_epochs: int = _f(5, "PPO: epochs per rollout")
@@ -63,7 +72,7 @@ class TrainConfig:
         math.inf, "PPO: stop a rollout's epochs early once the approximate KL exceeds this (inf: never)"
     )
     buffer_size: int = _f(300_000, "SAC: replay buffer size (transitions)")
-    learning_starts: int = _f(10_000, "SAC: transitions collected before learning starts")
+    learning_starts: int = _f(10_000, "SAC: transitions collected (by the initial actor) before learning starts")
     gradient_steps: int = _f(4, "SAC: gradient steps per VecEnv step")
     norm_obs: bool = _f(True, "normalise observations with running statistics (VecNormalize)")
     norm_reward: bool = _f(True, "normalise rewards with running return statistics (VecNormalize)")
@@ -83,7 +92,7 @@ class TrainConfig:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{k} must be an integer >= 1, got {v!r}")
-        for k in ("learning_starts", "checkpoint_every"):
+        for k in ("seed", "learning_starts", "checkpoint_every"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"{k} must be an integer >= 0, got {v!r}")
@@ -98,6 +107,21 @@ class TrainConfig:
         if not self.net_arch or any(not isinstance(h, int) or h < 1 for h in self.net_arch):
             raise ValueError(f"net_arch must be a non-empty list of positive integers, got {self.net_arch!r}")
         self._check_task()
+        self._check_and_resolve()
+
+    def _check_and_resolve(self) -> None:
+        """The checks that tie fields together, and the mode-dependent defaults."""
+        if self.num_envs > TRAIN_SEED_STRIDE:
+            raise ValueError(
+                f"num_envs must be <= {TRAIN_SEED_STRIDE} (each training seed owns {TRAIN_SEED_STRIDE} environment "
+                f"streams), got {self.num_envs}"
+            )
+        if self.seed >= MAX_TRAIN_SEEDS:
+            raise ValueError(f"seed must be < {MAX_TRAIN_SEEDS} (its environment streams would reach the test seeds)")
+        if self.log_std_init is None:
+            object.__setattr__(self, "log_std_init", DEFAULT_LOG_STD_INIT[self.mode])
+        elif not math.isfinite(self.log_std_init):
+            raise ValueError(f"log_std_init must be finite, got {self.log_std_init!r}")
         if not self.name:
             env_name = self.task or self.scenario
             object.__setattr__(self, "name", f"{self.algo}_{self.mode}_{env_name}_s{self.seed}")
@@ -167,6 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument(flag, type=int, nargs="+", default=default, help=help_)
         elif f.name == "algo":
             p.add_argument(flag, choices=ALGOS, default=default, help=help_)
+        elif f.name == "log_std_init":
+            p.add_argument(flag, type=float, default=None, help=help_)
         elif f.name == "mode":
             p.add_argument(flag, choices=MODES, default=default, help=help_)
         else:

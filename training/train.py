@@ -9,7 +9,10 @@ baseline. Outputs under ``<out_dir>/<name>/``: ``config.json`` (the exact config
 ``model.zip`` (final model), ``obs_rms.npz`` (observation normalisation), ``progress.csv``
 (learning curve), ``tb/`` (TensorBoard), ``checkpoints/``, ``summary.json``.
 
-Training environments are seeded with ``1_000_000 + 1000·seed + j``; evaluation uses other seeds.
+Training environment ``j`` of run ``seed`` is seeded with ``1_000_000 + 1000·seed + j``
+(:func:`sync_formation_env.seeds.training_stream_seeds`), after SB3 has built the model (its
+``set_random_seed`` would otherwise reseed the environments with ``seed + j``). Those streams lie in
+``[1 000 000, 2 000 000)``, disjoint from every evaluation seed set (:mod:`sync_formation_env.seeds`).
 """
 
 from __future__ import annotations
@@ -30,17 +33,35 @@ from tqdm.auto import tqdm
 
 from baselines import make_policy
 from baselines.residual import OBS_RMS_FILE
+from sync_formation_env.seeds import TRAIN_SEED_OFFSET, training_stream_seeds
 from sync_formation_env.vector import BatchedEnv
 
 from .config import TrainConfig, parse_args
 from .residual_env import ResidualBatchedEnv
 from .vec_env import SyncFormationVecEnv
 
-__all__ = ["train", "make_training_env", "TrainingMonitor", "TRAIN_SEED_OFFSET", "CURVE_KEYS", "main"]
+__all__ = [
+    "train",
+    "make_training_env",
+    "TrainingMonitor",
+    "TRAIN_SEED_OFFSET",
+    "CURVE_KEYS",
+    "seed_training_env",
+    "ActorWarmupSAC",
+    "main",
+]
 
-TRAIN_SEED_OFFSET = 1_000_000
-#: learning-curve columns of progress.csv: means over the team episodes finished since the last row
-CURVE_KEYS = ("team_return", "team_mean_position_error", "team_mean_sync_error", "team_final_position_error")
+#: learning-curve columns of progress.csv: means over the team episodes finished since the last row;
+#: ``episode_length`` in control steps, ``early_end_rate`` the fraction that terminated before the horizon
+#: (an error that falls because episodes got shorter is not learning)
+CURVE_KEYS = ("team_return", "team_mean_position_error", "team_mean_sync_error", "team_final_position_error",
+              "episode_length", "early_end_rate")  # fmt: skip
+
+
+def _robot_steps(venv: Any, learner_slot_steps: int) -> int:
+    """Robot-steps taken for the transitions so far (``ResidualBatchedEnv.robot_steps`` where there is one)."""
+    inner = getattr(getattr(venv, "venv", None), "batched_env", None)
+    return int(inner.robot_steps) if isinstance(inner, ResidualBatchedEnv) else int(learner_slot_steps)
 
 
 def _hold(cfg: TrainConfig) -> int:
@@ -62,8 +83,38 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
             batched, make_policy(cfg.base_policy, batched.config), cfg.alpha, cfg.observe_base_action, cfg.residual_hold
         )
     venv = SyncFormationVecEnv(env)
-    venv.seed(TRAIN_SEED_OFFSET + 1000 * cfg.seed)
+    seed_training_env(venv, cfg)
     return VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
+
+
+def seed_training_env(venv: SyncFormationVecEnv | VecNormalize, cfg: TrainConfig) -> list[int]:
+    """Make the next reset seed environment ``j`` with ``training_stream_seeds(cfg.seed, cfg.num_envs)[j]``.
+
+    Call it after the SB3 model is built: the model's ``set_random_seed`` reseeds the environments.
+
+    :param venv: the training VecEnv (or its ``VecNormalize``).
+    :param cfg: the training configuration.
+    :returns: the per-environment seeds.
+    """
+    seeds = training_stream_seeds(cfg.seed, cfg.num_envs)
+    venv.seed(seeds[0])  # SyncFormationVecEnv.seed(s): environment j gets s + j
+    return seeds
+
+
+class ActorWarmupSAC(SAC):
+    """SAC whose warm-up (the first ``learning_starts`` steps, before any gradient step) samples the actor.
+
+    SB3's SAC collects uniform random actions until ``learning_starts``: in residual mode that applies
+    ``|a_res| ≈ 0.5`` instead of the zero-initialised actor's 0, and from scratch uniform ``±τ_max``
+    torques. Here the warm-up transitions come from the initial stochastic actor (mean 0 in residual
+    mode, std ``exp(log_std_init)``), so training starts where the policy starts; learning still waits
+    for ``learning_starts`` transitions.
+    """
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return super()._sample_action(0, action_noise, n_envs)
 
 
 def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
@@ -79,7 +130,7 @@ def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
         )  # fmt: skip
         last = model.policy.action_net
     else:
-        model = SAC(
+        model = ActorWarmupSAC(
             "MlpPolicy", venv, buffer_size=cfg.buffer_size, learning_starts=cfg.learning_starts,
             batch_size=cfg.batch_size, train_freq=1, gradient_steps=cfg.gradient_steps,
             policy_kwargs=dict(net_arch=list(cfg.net_arch)), **common,
@@ -88,10 +139,9 @@ def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
         with torch.no_grad():  # start with a small exploration noise, like PPO's log_std_init
             model.actor.log_std.weight.zero_()
             model.actor.log_std.bias.fill_(cfg.log_std_init)
-    if cfg.mode == "residual":
-        with torch.no_grad():  # the residual starts at zero: training starts from the baseline
-            last.weight.zero_()
-            last.bias.zero_()
+    with torch.no_grad():  # the mean starts at zero: residual -> the baseline; scratch -> zero torques
+        last.weight.zero_()  # (scratch: a non-zero initial mean is a constant torque, which the plant integrates twice)
+        last.bias.zero_()
     return model
 
 
@@ -117,16 +167,20 @@ class TrainingMonitor(BaseCallback):
 
     @property
     def robot_steps(self) -> int:
-        """Robot-steps so far: learner steps × the residual hold (environment steps per learner step)."""
-        return self.num_timesteps * _hold(self.cfg)
+        """Robot-steps so far: counted by the residual wrapper (a transition cut by an episode end spans
+        fewer than ``hold`` steps), else one per slot and learner step."""
+        return _robot_steps(self.venv, self.num_timesteps)
 
     def _on_step(self) -> bool:
         for k, info in enumerate(self.locals["infos"]):
             if k % self.n_robots == 0 and "episode_stats" in info:  # one entry per finished team episode
-                self.stats.append(info["episode_stats"])
+                stats = dict(info["episode_stats"])
+                stats["episode_length"] = float(stats["length"])
+                stats["early_end_rate"] = float(info["termination_reason"] != "")
+                self.stats.append(stats)
                 self.episodes += 1
         if self.pbar is not None:
-            self.pbar.update(self.training_env.num_envs * _hold(self.cfg))
+            self.pbar.update(self.robot_steps - self.pbar.n)
         if self.robot_steps >= self.next_log:
             self._log_row()
             self.next_log += self.cfg.log_every
@@ -178,14 +232,16 @@ def train(cfg: TrainConfig) -> Path:
     torch.set_num_threads(cfg.torch_threads)
     venv = make_training_env(cfg)
     model = _make_model(cfg, venv)
+    seed_training_env(venv, cfg)  # after the model: SB3's set_random_seed has just reseeded the envs with seed + j
     monitor = TrainingMonitor(cfg, venv, venv.venv.n_robots)
     t0 = time.time()
-    learner_steps = -(-cfg.total_timesteps // _hold(cfg))  # the budget stays in robot-steps whatever the hold
+    # the budget in learner steps of up to `hold` robot-steps each; summary.json reports the robot-steps taken
+    learner_steps = -(-cfg.total_timesteps // _hold(cfg))
     model.learn(total_timesteps=learner_steps, callback=monitor, tb_log_name="tb", progress_bar=False)
     wall = time.time() - t0
     save_obs_rms(venv, run / OBS_RMS_FILE)
     model.save(run / "model.zip")
-    summary = {"timesteps": int(model.num_timesteps) * _hold(cfg), "wall_s": round(wall, 1), "episodes": monitor.episodes,
+    summary = {"timesteps": _robot_steps(venv, int(model.num_timesteps)), "wall_s": round(wall, 1), "episodes": monitor.episodes,
                "stopped_by_time_budget": bool(model.num_timesteps < learner_steps)}  # fmt: skip
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     venv.close()
