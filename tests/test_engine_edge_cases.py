@@ -46,11 +46,25 @@ def test_a_non_finite_state_gets_the_worst_reward_never_the_best():
     eng = _diverged_engine(np.nan)
     res = eng.step(np.zeros((2, 4, 2)))
     assert TERMINATION_REASONS[res.reason[0]] == "non_finite_state" and res.reason[1] == 0
-    for term in res.reward_terms[1:]:
+    for term in (res.reward_terms.position, res.reward_terms.sync, res.reward_terms.effort):
         np.testing.assert_array_equal(term[0], NON_FINITE_TERM_REWARD)  # every robot of the diverged env
     np.testing.assert_array_equal(res.reward[0], 3 * NON_FINITE_TERM_REWARD)
     assert np.all(np.isfinite(res.reward)) and np.all(res.reward[1] > -1.0)  # the other env is untouched
     assert res.reward[0].max() < res.reward[1].min()
+
+
+def test_a_non_finite_state_gets_the_bounded_rewards_lowest_value_and_the_termination_penalty():
+    cfg = make_config("paper", reward=RewardWeights.bounded())
+    eng = Engine(cfg, 1)
+    eng.reset([np.random.default_rng(0)])
+    eng.robot_state[0, 0, 3] = np.nan
+    res = eng.step(np.zeros((1, 4, 2)))
+    w = cfg.reward
+    np.testing.assert_array_equal(res.reward_terms.position, -w.position * (1 + w.far_field))
+    np.testing.assert_array_equal(res.reward_terms.sync, -w.sync * (1 + w.far_field))
+    np.testing.assert_array_equal(res.reward_terms.effort, -w.effort)
+    left = cfg.max_steps - 1
+    np.testing.assert_allclose(res.reward, w.worst_step_reward() * (1 + left))
 
 
 def test_weight_zero_terms_stay_zero_in_a_diverged_state():
