@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 from stable_baselines3 import PPO, SAC
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecNormalize
 from tqdm.auto import tqdm
 
@@ -160,8 +160,14 @@ def save_obs_rms(venv: VecNormalize, path: Path) -> None:
         np.savez(path, mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
 
 
-def train(cfg: TrainConfig) -> Path:
-    """Run one training; returns the run folder. Skips the work if ``model.zip`` is already there."""
+def train(cfg: TrainConfig, callback: BaseCallback | None = None) -> Path:
+    """Run one training; returns the run folder. Skips the work if ``model.zip`` is already there.
+
+    :param cfg: the training configuration.
+    :param callback: an optional extra stable-baselines3 callback, called after the
+        :class:`TrainingMonitor` at every step (e.g. to report intermediate evaluations to a
+        scheduler); returning ``False`` from it stops the training early, like the time budget.
+    """
     run = cfg.run_dir
     if (run / "model.zip").is_file() and (run / "config.json").is_file():
         if TrainConfig.from_json((run / "config.json").read_text()) != cfg:
@@ -176,7 +182,8 @@ def train(cfg: TrainConfig) -> Path:
     monitor = TrainingMonitor(cfg, venv, venv.venv.n_robots)
     t0 = time.time()
     learner_steps = -(-cfg.total_timesteps // _hold(cfg))  # the budget stays in robot-steps whatever the hold
-    model.learn(total_timesteps=learner_steps, callback=monitor, tb_log_name="tb", progress_bar=False)
+    callbacks = monitor if callback is None else CallbackList([monitor, callback])
+    model.learn(total_timesteps=learner_steps, callback=callbacks, tb_log_name="tb", progress_bar=False)
     wall = time.time() - t0
     save_obs_rms(venv, run / OBS_RMS_FILE)
     model.save(run / "model.zip")
