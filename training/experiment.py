@@ -3,8 +3,10 @@
     python -m training.experiment --out runs/experiment
 
 1. trains, for every scenario × mode (residual, scratch) × training seed, one model with the same
-   algorithm and wall-clock budget (``--jobs`` runs in parallel; a run whose ``model.zip`` exists is
-   skipped, so an interrupted experiment resumes where it stopped);
+   algorithm and budget, each run one Ray Tune trial (``training.tune_runner``; ``--num-cpus`` runs in
+   parallel on a local Ray instance, or ``--address`` to use a Ray cluster; Tune's state lies in
+   ``--out``/tune, so an interrupted experiment resumes where it stopped and finished runs are not
+   run again; needs ``pip install 'sync-formation-env[ray]'``);
 2. evaluates every model and the analytic policies (``synchronous``, ``uncoupled``) on the same held-out
    episode seeds (``--eval-seeds``, disjoint from the training environments' seeds);
 3. writes ``results.json``, ``results.md`` (mean ± 95% CI over training seeds, Student t) and
@@ -16,9 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +29,8 @@ from baselines.metrics import episode_metrics, t_half_width
 from baselines.rollout import run_episodes
 from sync_formation_env.scenarios import make_config, scenario_names
 
-from .config import ALGOS, MODES
+from .config import ALGOS, MODES, parse_args
+from .tune_runner import require_ray
 
 __all__ = ["main"]
 
@@ -42,38 +42,20 @@ def _run_name(algo: str, mode: str, scenario: str, seed: int) -> str:
 
 
 def _train_all(args: argparse.Namespace, out: Path) -> None:
-    todo = []
+    """Train every scenario × mode × seed run as one Ray Tune trial (resumable: see training.tune_runner)."""
+    from .tune_runner import Trial, run_trials
+
+    trials = []
     for sc in args.scenarios:
         for mode in args.modes:
             for seed in args.seeds:
-                name = _run_name(args.algo, mode, sc, seed)
-                if not (out / name / "model.zip").is_file():
-                    todo.append((name, sc, mode, seed))
-    print(f"training: {len(todo)} run(s) to do, {args.jobs} at a time, {args.total_timesteps} robot-steps each")
-    running: list[tuple[str, subprocess.Popen]] = []
-    while todo or running:
-        while todo and len(running) < args.jobs:
-            name, sc, mode, seed = todo.pop(0)
-            (out / name).mkdir(parents=True, exist_ok=True)
-            cmd = [sys.executable, "-m", "training.train", "--name", name, "--out-dir", str(out), "--scenario", sc,
-                   "--algo", args.algo, "--mode", mode, "--seed", str(seed), "--time-budget-s", str(args.time_budget_s),
-                   "--total-timesteps", str(args.total_timesteps), "--progress", "false", *args.train_args]  # fmt: skip
-            log = (out / name / "train.log").open("w")
-            running.append((name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)))
-            print(f"  started {name}")
-        time.sleep(2.0)
-        for item in list(running):
-            name, proc = item
-            if proc.poll() is not None:
-                running.remove(item)
-                status = (
-                    "done"
-                    if proc.returncode == 0
-                    else f"FAILED (exit {proc.returncode}, see {out / name / 'train.log'})"
-                )
-                print(f"  {name}: {status}")
-                if proc.returncode != 0:
-                    raise SystemExit(f"training run {name} failed")
+                flags = ["--name", _run_name(args.algo, mode, sc, seed), "--out-dir", str(out), "--scenario", sc,
+                         "--algo", args.algo, "--mode", mode, "--seed", str(seed),
+                         "--time-budget-s", str(args.time_budget_s), "--total-timesteps", str(args.total_timesteps),
+                         "--progress", "false", *args.train_args]  # fmt: skip
+                trials.append(Trial(parse_args(flags), tags={"task": sc, "learner": f"{args.algo}-{mode}"}))
+    print(f"training: {len(trials)} run(s) through Ray Tune, {args.total_timesteps} robot-steps each")
+    run_trials(trials, name="training", storage_path=out / "tune", num_cpus=args.num_cpus, address=args.address)
 
 
 def _evaluate_all(args: argparse.Namespace, out: Path) -> dict[str, Any]:
@@ -182,7 +164,14 @@ def main(argv: list[str] | None = None) -> None:
         help="training budget per run in robot-steps (the same for every mode, so runs compare fairly)",
     )
     p.add_argument("--time-budget-s", type=float, default=math.inf, help="optional wall-clock cap per run [s]")
-    p.add_argument("--jobs", type=int, default=2, help="training runs in parallel (one CPU core each)")
+    p.add_argument(
+        "--num-cpus",
+        "--jobs",
+        type=int,
+        default=None,
+        help="CPUs of the local Ray instance: training runs in parallel, one core each (default: all)",
+    )
+    p.add_argument("--address", default=None, help="run the training on this Ray cluster (HEAD:6379) instead")
     p.add_argument("--eval-seeds", type=parse_seeds, default=parse_seeds("100-109"), help="held-out episode seeds")
     p.add_argument("--skip-training", action="store_true", help="only evaluate existing models")
     p.add_argument("--train-only", action="store_true", help="only train (evaluate later)")
@@ -193,8 +182,15 @@ def main(argv: list[str] | None = None) -> None:
     unknown = [s for s in args.scenarios if s not in scenario_names()]
     if unknown:
         p.error(f"unknown scenario(s) {unknown}; available: {', '.join(scenario_names())}")
-    if args.jobs < 1 or not args.time_budget_s > 0 or args.total_timesteps < 1:
-        p.error("--jobs and --total-timesteps must be >= 1 and --time-budget-s > 0")
+    if (args.num_cpus is not None and args.num_cpus < 1) or not args.time_budget_s > 0 or args.total_timesteps < 1:
+        p.error("--num-cpus and --total-timesteps must be >= 1 and --time-budget-s > 0")
+    if args.num_cpus is not None and args.address is not None:
+        p.error("--num-cpus sizes a local Ray instance; a cluster (--address) brings its own CPUs")
+    if not args.skip_training:
+        try:
+            require_ray()
+        except ImportError as exc:
+            p.error(str(exc))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if not args.skip_training:
