@@ -157,12 +157,14 @@ def evaluate_run(run_dir: Path, cfg: TrainConfig, spec: EvalSpec) -> dict[str, f
     return {m: float(np.mean([e[m] for e in eps])) for m in RESULT_METRICS}
 
 
-def _result_row(trial: Trial, run: Path, metrics: dict[str, float]) -> dict[str, Any]:
+def _result_row(trial: Trial, run: Path, metrics: dict[str, float], robot_steps: int | None = None) -> dict[str, Any]:
+    """A trial's result row; ``robot_steps`` given: an intermediate report (training not finished)."""
     cfg = trial.config
-    summary = json.loads((run / "summary.json").read_text()) if (run / "summary.json").is_file() else {}
-    return {"name": cfg.name, "run_dir": str(run), **trial.tags, "scenario": cfg.scenario, "algo": cfg.algo,
-            "mode": cfg.mode, "seed": cfg.seed, "robot_steps": summary.get("timesteps", 0),
-            "train_wall_s": summary.get("wall_s"), "finished": True, **metrics}  # fmt: skip
+    summary = json.loads((run / "summary.json").read_text()) if robot_steps is None else {}
+    steps = summary.get("timesteps", 0) if robot_steps is None else robot_steps
+    return {"name": cfg.name, "run_dir": str(run.resolve()), **trial.tags, "scenario": cfg.scenario, "algo": cfg.algo,
+            "mode": cfg.mode, "seed": cfg.seed, "robot_steps": int(steps), "train_wall_s": summary.get("wall_s"),
+            "finished": robot_steps is None, **metrics}  # fmt: skip
 
 
 def _make_report_callback(trial: Trial, tune: Any) -> Any:
@@ -183,14 +185,16 @@ def _make_report_callback(trial: Trial, tune: Any) -> Any:
 
         def _on_step(self) -> bool:
             steps = self.num_timesteps * _hold(cfg)
-            if steps >= self.next:
+            # the report at the full budget is the final one (after the model is saved): a scheduler that
+            # stops a trial on reaching max_t must not stop it before that
+            if self.next <= steps < cfg.total_timesteps:
                 self.next += spec.every
                 self.folder.mkdir(exist_ok=True)
                 self.model.save(self.folder / "model.zip")
                 save_obs_rms(self.training_env, self.folder / "obs_rms.npz")
                 (self.folder / "config.json").write_text(cfg.to_json())
                 metrics = evaluate_run(self.folder, cfg, spec)
-                tune.report({"robot_steps": int(steps), "finished": False, **metrics})
+                tune.report(_result_row(trial, cfg.run_dir, metrics, robot_steps=steps))
             return True
 
     return _Report()
