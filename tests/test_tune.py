@@ -220,3 +220,17 @@ def test_cli_errors_are_argparse_errors(tmp_path):
         res = subprocess.run([sys.executable, "-m", "training.tune_runner", *args], cwd=ROOT, capture_output=True,
                              text=True, timeout=120)  # fmt: skip
         assert res.returncode == 2 and match in res.stderr, res.stderr[-2000:]
+
+
+def test_experiment_trains_through_tune_and_a_grown_grid_trains_only_the_new_runs(tmp_path, ray_address):
+    from training.experiment import main as experiment
+
+    out = tmp_path / "exp"
+    base = ["--out", str(out), "--scenarios", "mismatch", "--modes", "residual", "--total-timesteps", "256",
+            "--train-only", "--", *TINY_FLAGS[2:]]  # fmt: skip
+    experiment(["--seeds", "0", *base])
+    s0, s1 = out / "ppo_residual_mismatch_s0", out / "ppo_residual_mismatch_s1"
+    assert (s0 / "model.zip").is_file() and len(_attempts(s0)) == 1 and not s1.exists()
+    experiment(["--seeds", "0", "1", *base])
+    assert len(_attempts(s0)) == 1 and len(_attempts(s1)) == 1 and (s1 / "model.zip").is_file()
+    assert len(list((out / "tune").iterdir())) == 2  # one Tune experiment per grid

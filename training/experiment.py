@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -54,8 +55,12 @@ def _train_all(args: argparse.Namespace, out: Path) -> None:
                          "--time-budget-s", str(args.time_budget_s), "--total-timesteps", str(args.total_timesteps),
                          "--progress", "false", *args.train_args]  # fmt: skip
                 trials.append(Trial(parse_args(flags), tags={"task": sc, "learner": f"{args.algo}-{mode}"}))
+    # one Tune experiment per grid: the same grid resumes through Tune's restore; a grown grid is a new
+    # experiment whose runs that are already trained return at once (train() skips a finished run)
+    digest = hashlib.sha256("".join(t.to_json() for t in trials).encode()).hexdigest()[:10]
     print(f"training: {len(trials)} run(s) through Ray Tune, {args.total_timesteps} robot-steps each")
-    run_trials(trials, name="training", storage_path=out / "tune", num_cpus=args.num_cpus, address=args.address)
+    run_trials(trials, name=f"training_{digest}", storage_path=out / "tune", num_cpus=args.num_cpus,
+               address=args.address)  # fmt: skip
 
 
 def _evaluate_all(args: argparse.Namespace, out: Path) -> dict[str, Any]:

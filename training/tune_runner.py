@@ -212,9 +212,10 @@ def _trial_fn(config: dict[str, Any]) -> None:
     os.chdir(cwd)
     trial = Trial.from_json(config["trial"])
     if config.get("hparams"):
+        hparams = {k: v.item() if hasattr(v, "item") else v for k, v in config["hparams"].items()}  # numpy -> python
         name = f"{trial.config.name}_{tune.get_context().get_trial_id()}"
-        cfg = dataclasses.replace(trial.config, name=name, **config["hparams"])
-        trial = Trial(cfg, trial.evaluation, {**trial.tags, **config["hparams"]})
+        cfg = dataclasses.replace(trial.config, name=name, **hparams)
+        trial = Trial(cfg, trial.evaluation, {**trial.tags, **hparams})
     run = trial.config.run_dir
     run.mkdir(parents=True, exist_ok=True)
     done = run / RESULT_FILE
