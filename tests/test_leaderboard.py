@@ -70,8 +70,12 @@ def test_exploration_is_scaled_per_interface():
     vel = lb.trial_configs(lb.Cell(TASK, "ippo", (0, 1), 1000), lb.Path("/tmp/x"), "uncoupled")
     tq = lb.trial_configs(lb.Cell("paper-torque-5ms-v0", "ippo", (0,), 1000), lb.Path("/tmp/x"), "uncoupled")
     assert [c.seed for c in vel] == [0, 1] and vel[0].log_std_init == -1.0 and tq[0].log_std_init == -3.0
+    # the same look-ahead in seconds at every control rate: 5 s of discount, 1 s of GAE
+    assert vel[0].gamma == pytest.approx(0.99) and tq[0].gamma == pytest.approx(0.999)
+    assert vel[0].gae_lambda == pytest.approx(0.95) and tq[0].gae_lambda == pytest.approx(0.995)
     res = lb.trial_configs(lb.Cell("mismatch-torque-5ms-v0", "residual", (0,), 1000), lb.Path("/tmp/x"), "uncoupled")
     assert res[0].base_policy == "uncoupled" and res[0].mode == "residual"
+    assert res[0].gamma == pytest.approx(0.99)  # a residual held 10 steps of 5 ms: learner steps of 50 ms
 
 
 def test_selection_reads_validation_only_then_tests_once(tmp_path, monkeypatch):
@@ -110,3 +114,23 @@ def test_analytic_references_choose_on_validation(monkeypatch):
     first_test = next(i for i, c in enumerate(calls) if c[1] == "test")
     assert all(c[1] == "validation" for c in calls[:first_test]) and len(calls) == 2 * first_test
     assert np.isclose(ref["test"]["velocity_tracking"]["summary"]["rms_position_error"]["mean"], 0.0115)
+
+
+def test_smoke_grid_end_to_end_through_ray(tmp_path):
+    """The CI run of the leaderboard: train (Ray Tune), select on validation, test, write every output."""
+    pytest.importorskip("ray", reason="the leaderboard runs its trials on Ray Tune: pip install '.[ray]'")
+    out = tmp_path / "lb"
+    rows = lb.run_leaderboard(lb.GRIDS["smoke"](), out, num_cpus=2, max_episodes=2)
+    for f in ("leaderboard.json", "leaderboard.md", "marl_eval.json", "analytic_references.json"):
+        assert (out / f).is_file(), f
+    data = json.loads((out / "leaderboard.json").read_text())
+    assert data == json.loads(json.dumps(rows))
+    policies = {r["policy"] for r in data}
+    assert {"zero", "synchronous", "uncoupled", "velocity_tracking", "ippo"} <= policies
+    ippo = next(r for r in data if r["policy"] == "ippo")
+    assert ippo["n_seeds"] == 2 and ippo["robot_steps"] > 0 and ippo["n_episodes"] == 2
+    me = json.loads((out / "marl_eval.json").read_text())
+    assert set(me["sync_formation"]["paper-vel-50ms-v0"]["ippo"]) == {"run_0", "run_1"}
+    # resumed: nothing is trained or evaluated again, the same table comes out
+    again = lb.run_leaderboard(lb.GRIDS["smoke"](), out, num_cpus=2, max_episodes=2)
+    assert again == rows

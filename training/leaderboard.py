@@ -66,6 +66,8 @@ class Learner:
     :param settings: :class:`~training.config.TrainConfig` fields.
     :param interfaces: the action interfaces it can train on.
     :param per_interface: settings that differ by action interface (``{"velocity": {...}}``).
+    :param discount_horizon_s: look-ahead of the discount [s] (``None``: ``gamma`` as in ``settings``).
+    :param gae_horizon_s: look-ahead of GAE's ``λ`` [s] (``None``: ``gae_lambda`` as in ``settings``).
     """
 
     name: str
@@ -73,10 +75,25 @@ class Learner:
     settings: dict[str, Any] = field(default_factory=dict)
     interfaces: tuple[str, ...] = ("torque", "velocity")
     per_interface: dict[str, dict[str, Any]] = field(default_factory=dict)
+    discount_horizon_s: float | None = 5.0
+    gae_horizon_s: float | None = 1.0
 
-    def settings_for(self, interface: str) -> dict[str, Any]:
-        """The training settings on a task with action interface ``interface``."""
-        return {**self.settings, **self.per_interface.get(interface, {})}
+    def settings_for(self, interface: str, control_dt: float) -> dict[str, Any]:
+        """The training settings on a task with action interface ``interface`` and policy step ``control_dt``.
+
+        With ``discount_horizon_s`` (``gae_horizon_s``) set, ``γ = 1 − control_dt / horizon`` (and GAE's
+        ``λ`` likewise): the same look-ahead in seconds at every control rate (5 s: γ = 0.99 at 50 ms,
+        0.999 at 5 ms — a fixed γ = 0.99 at 5 ms would see 0.5 s ahead). A residual held ``k`` control
+        steps makes one learner step ``k·control_dt`` long.
+        """
+        out = {**self.settings, **self.per_interface.get(interface, {})}
+        if out.get("mode") == "residual":  # a learner step spans the residual hold
+            control_dt = control_dt * int(out.get("residual_hold", 1))
+        if self.discount_horizon_s is not None:
+            out["gamma"] = 1.0 - control_dt / self.discount_horizon_s
+        if self.gae_horizon_s is not None:
+            out["gae_lambda"] = 1.0 - control_dt / self.gae_horizon_s
+        return out
 
 
 #: the learners; hyper-parameters documented in docs/leaderboard.md
@@ -92,12 +109,11 @@ LEARNERS: dict[str, Learner] = {
             "n_steps": 128,
             "n_epochs": 5,
             "learning_rate": 3e-4,
-            "gamma": 0.99,
             "net_arch": [64, 64],
         },
         # exploration scaled to the plant: a velocity command is tracked by the inner loop (σ = 0.37 of the
         # limits); a torque every 5 ms is integrated twice by the plant (σ = 0.05 of the torque limit)
-        per_interface={"velocity": {"log_std_init": -1.0}, "torque": {"log_std_init": -3.0}},
+        per_interface={"velocity": {"log_std_init": -1.0}, "torque": {"log_std_init": -3.0, "n_steps": 256}},
     ),
     "residual": Learner(
         "residual",
@@ -110,7 +126,6 @@ LEARNERS: dict[str, Learner] = {
             "n_steps": 128,
             "n_epochs": 5,
             "learning_rate": 3e-4,
-            "gamma": 0.99,
             "net_arch": [64, 64],
             "log_std_init": -1.0,
             "residual_hold": 10,
@@ -248,7 +263,8 @@ def select_and_test(run_dir: str | Path, task_id: str, max_episodes: int | None 
 def trial_configs(cell: Cell, out_dir: Path, base_policy: str) -> list[TrainConfig]:
     """The training configurations of a cell (one per training seed)."""
     learner = LEARNERS[cell.learner]
-    settings = learner.settings_for(make_task(cell.task).config.action_interface)
+    tcfg = make_task(cell.task).config
+    settings = learner.settings_for(tcfg.action_interface, tcfg.control_dt)
     if settings.get("mode") == "residual":
         settings["base_policy"] = base_policy
     every = max(cell.robot_steps // 8, 1)
@@ -423,7 +439,7 @@ def run_leaderboard(
     """Run a grid (module docstring) and write its outputs; returns the leaderboard rows."""
     from .tune_runner import Trial, run_trials
 
-    out = Path(out)
+    out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     refs_file = out / "analytic_references.json"
     refs: dict[str, Any] = json.loads(refs_file.read_text()) if resume and refs_file.is_file() else {}
