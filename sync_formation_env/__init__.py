@@ -17,6 +17,13 @@ from .formation import (
 )
 from .observation import OBS_INDEX, OBS_NAMES
 from .params import RobotParams
+from .procedural import (
+    TEST_FORMATION_SEEDS,
+    TRAIN_FORMATION_SEEDS,
+    FormationRanges,
+    formation_seeds,
+    generate_formation,
+)
 from .randomization import DomainRandomization
 from .scenarios import SCENARIOS, make_config, scenario_names
 from .sensing import SensingSpec
@@ -25,7 +32,9 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ActuatorSpec", "Disturbance", "DomainRandomization", "SCENARIOS", "SensingSpec",
-    "CircleCentre", "Constant", "Engine", "EnvConfig", "ExponentialApproach", "FixedCentre", "FormationSpec",
-    "LemniscateCentre", "LineCentre", "OBS_INDEX", "OBS_NAMES", "RewardWeights", "RobotParams", "Sinusoid",
-    "StepResult", "SyncFormationEnv", "make_config", "parallel_env", "scenario_names", "__version__",
+    "CircleCentre", "Constant", "Engine", "EnvConfig", "ExponentialApproach", "FixedCentre", "FormationRanges",
+    "FormationSpec", "LemniscateCentre", "LineCentre", "OBS_INDEX", "OBS_NAMES", "RewardWeights", "RobotParams",
+    "Sinusoid",
+    "StepResult", "SyncFormationEnv", "TEST_FORMATION_SEEDS", "TRAIN_FORMATION_SEEDS", "formation_seeds",
+    "generate_formation", "make_config", "parallel_env", "scenario_names", "__version__",
 ]  # fmt: skip
