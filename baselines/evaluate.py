@@ -35,6 +35,7 @@ __all__ = ["main", "parse_seeds", "evaluate"]
 _TABLE_METRICS = (
     ("rms_position_error", "RMS e [m]"), ("peak_position_error", "peak e [m]"), ("final_position_error", "final e [m]"),
     ("rms_sync_error", "RMS ε [m]"), ("peak_sync_error", "peak ε [m]"), ("final_sync_error", "final ε [m]"),
+    ("rms_sync_error_after_startup", "RMS ε, t ≥ t_s [m]"), ("peak_sync_error_after_startup", "peak ε, t ≥ t_s [m]"),
     ("settling_time", "settle [s]"), ("control_effort", "RMS τ [N·m]"), ("saturated_fraction", "sat."),
     ("terminated", "early end"), ("return", "return"),
 )  # fmt: skip
@@ -85,8 +86,12 @@ def evaluate(
     figures: bool = True,
     video: bool = False,
     progress: bool = True,
+    startup_time: float = 1.0,
 ) -> list[dict[str, Any]]:
-    """Run every (policy, scenario, torque limit) over ``seeds``, write the outputs, return the summary rows."""
+    """Run every (policy, scenario, torque limit) over ``seeds``, write the outputs, return the summary rows.
+
+    :param startup_time: ``t_s`` [s] of the ``*_after_startup`` metrics.
+    """
     out.mkdir(parents=True, exist_ok=True)
     combos = [(sc, tl, p) for sc in scenarios for tl in torque_limits for p in policies]
     rows: list[dict[str, Any]] = []
@@ -102,7 +107,7 @@ def evaluate(
         extra = {"rng": np.random.default_rng(seeds)} if pname == "random" else {}
         policy = load_policy(pname, cfg, **extra)
         trace = run_episodes(cfg, policy, seeds, max_steps=max_steps)
-        eps = episode_metrics(trace)
+        eps = episode_metrics(trace, startup_time=startup_time)
         tag = {"policy": pname, "scenario": sc, "torque_limit": cfg.torque_limit}
         for seed, ep in zip(seeds, eps, strict=True):
             rows.append({**tag, "seed": seed, **ep})
@@ -111,6 +116,7 @@ def evaluate(
             {
                 **tag,
                 "seeds": len(seeds),
+                "startup_time": startup_time,
                 **{k: stats[k]["mean"] for k in METRIC_NAMES},
                 **{f"{k}_ci95": stats[k]["ci95"] for k in METRIC_NAMES},
             }  # fmt: skip
@@ -157,7 +163,7 @@ def _write(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]])
     n = summary[0]["seeds"] if summary else 0
     note = (
         f"\nMean ± 95% half-width over {n} seeds (no ± where all seeds agree; metrics: baselines/metrics.py; "
-        "ε in the shape's scaled coordinates; settle '–': never within 5 cm).\n"
+        "ε in the shape's scaled coordinates; t_s: the start-up left out; settle '–': never within 5 cm).\n"
     )
     (out / "summary.md").write_text("\n".join(lines) + "\n" + note)
 
@@ -174,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--torque-limit", nargs="+", default=None,
                    help="override τ_max [N·m] (one or more; 'inf' = unlimited, physical action units)")  # fmt: skip
     p.add_argument("--steps", type=int, default=None, help="cap the steps per episode (default: the whole horizon)")
+    p.add_argument("--startup-time", type=float, default=1.0,
+                   help="t_s [s]: the after-start-up ε metrics count from this time (default 1 s)")  # fmt: skip
     p.add_argument("--no-figures", action="store_true", help="skip Fig. 2 / Fig. 3")
     p.add_argument("--video", action="store_true", help="also write an animated GIF of the first seed's episode")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -185,10 +193,13 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"unknown scenario(s) {unknown}; available: {', '.join(scenario_names())} or 'all'")
         seeds = parse_seeds(args.seeds)
         limits: list[float | None] = [None] if args.torque_limit is None else [_torque(t) for t in args.torque_limit]
+        if not (math.isfinite(args.startup_time) and args.startup_time >= 0):
+            raise ValueError(f"--startup-time must be a finite number >= 0 s, got {args.startup_time}")
         if args.steps is not None and args.steps < 1:
             raise ValueError(f"--steps must be >= 1, got {args.steps}")
         summary = evaluate(args.policy, scenarios, seeds, Path(args.out), limits, args.steps,
-                           figures=not args.no_figures, video=args.video, progress=not args.no_progress)  # fmt: skip
+                           figures=not args.no_figures, video=args.video, progress=not args.no_progress,
+                           startup_time=args.startup_time)  # fmt: skip
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -10,6 +10,8 @@ For each episode (one seed), over its valid instants ``t`` (until it ended) and 
 | ``rms_sync_error`` | ``sqrt(mean_{t,i} ‖ε_i(t)‖²)`` | m |
 | ``peak_sync_error`` | ``max_{t,i} ‖ε_i(t)‖`` | m |
 | ``final_sync_error`` | mean over the last second of ``max_i ‖ε_i(t)‖`` | m |
+| ``rms_sync_error_after_startup`` | ``sqrt(mean_{t >= t_s, i} ‖ε_i(t)‖²)``, ``t_s`` = ``startup_time`` (default 1 s); NaN if the episode ended before ``t_s`` | m |
+| ``peak_sync_error_after_startup`` | ``max_{t >= t_s, i} ‖ε_i(t)‖``; NaN if the episode ended before ``t_s`` | m |
 | ``settling_time`` | first time from which ``max_i ‖e_i‖`` stays below ``settle_tol`` (5 cm) to the end; NaN if never | s |
 | ``control_effort`` | RMS applied wheel torque, ``sqrt(mean_{t,i,wheel} τ²)`` over the steps | N·m |
 | ``saturated_fraction`` | fraction of (step, robot, wheel) with ``|τ| >= τ_max`` | – |
@@ -19,6 +21,11 @@ For each episode (one seed), over its valid instants ``t`` (until it ended) and 
 ε_i is the synchronisation error in the shape's scaled coordinates (``c_i e_i − c_{i+1} e_{i+1}``),
 so it is in metres of the *reference* shape and can be much larger than the position errors where
 ``|c_i| >> 1`` (robots near an axis of a pinched shape).
+
+The two *after start-up* metrics leave out the first ``t_s`` seconds: robots that start at rest, all
+with heading 0, cannot follow targets that move sideways at once, and that start-up error is bounded
+below for every controller (:func:`baselines.coupling_analysis.startup_sync_lower_bound`); what is left
+measures how well the team keeps synchronised once it moves.
 """
 
 from __future__ import annotations
@@ -49,11 +56,11 @@ def t_half_width(x: np.ndarray) -> float:
 METRIC_NAMES = (
     "rms_position_error", "peak_position_error", "final_position_error",
     "rms_sync_error", "peak_sync_error", "final_sync_error",
-    "settling_time", "control_effort", "saturated_fraction", "terminated", "return",
+    "rms_sync_error_after_startup", "peak_sync_error_after_startup", "settling_time", "control_effort", "saturated_fraction", "terminated", "return",
 )  # fmt: skip
 
 
-def _episode(tr: Trace, j: int, settle_tol: float) -> dict[str, float]:
+def _episode(tr: Trace, j: int, settle_tol: float, startup_time: float) -> dict[str, float]:
     ok = tr.valid[:, j]
     t = tr.time[ok]
     e = np.linalg.norm(tr.position_error[ok, j], axis=-1)  # (T, N)
@@ -69,6 +76,8 @@ def _episode(tr: Trace, j: int, settle_tol: float) -> dict[str, float]:
         settling = math.nan
     else:
         settling = float(t[above[-1] + 1])
+    late = t >= startup_time - 1e-9
+    s_late = s[late]
     limit = cfg.torque_limit
     sat = 0.0 if (math.isinf(limit) or tau.size == 0) else float(np.mean(np.abs(tau) >= limit * (1.0 - 1e-9)))
     return {
@@ -78,6 +87,8 @@ def _episode(tr: Trace, j: int, settle_tol: float) -> dict[str, float]:
         "rms_sync_error": float(np.sqrt(np.mean(s**2))),
         "peak_sync_error": float(s.max()),
         "final_sync_error": float(s_max[last].mean()),
+        "rms_sync_error_after_startup": float(np.sqrt(np.mean(s_late**2))) if s_late.size else math.nan,
+        "peak_sync_error_after_startup": float(s_late.max()) if s_late.size else math.nan,
         "settling_time": settling,
         "control_effort": float(np.sqrt(np.mean(tau**2))) if tau.size else 0.0,
         "saturated_fraction": sat,
@@ -86,14 +97,17 @@ def _episode(tr: Trace, j: int, settle_tol: float) -> dict[str, float]:
     }
 
 
-def episode_metrics(trace: Trace, settle_tol: float = 0.05) -> list[dict[str, float]]:
+def episode_metrics(trace: Trace, settle_tol: float = 0.05, startup_time: float = 1.0) -> list[dict[str, float]]:
     """One dict of :data:`METRIC_NAMES` per episode (seed), in the order of ``trace.seeds``.
 
     :param settle_tol: the error bound [m] of ``settling_time``.
+    :param startup_time: ``t_s`` [s] (finite, >= 0) from which the ``*_after_startup`` metrics count.
     """
-    if not (math.isfinite(settle_tol) and settle_tol > 0):
+    if not (isinstance(settle_tol, (int, float)) and math.isfinite(settle_tol) and settle_tol > 0):
         raise ValueError(f"settle_tol must be a finite number > 0 m, got {settle_tol!r}")
-    return [_episode(trace, j, settle_tol) for j in range(trace.seeds.size)]
+    if not (isinstance(startup_time, (int, float)) and math.isfinite(startup_time) and startup_time >= 0):
+        raise ValueError(f"startup_time must be a finite number >= 0 s, got {startup_time!r}")
+    return [_episode(trace, j, settle_tol, float(startup_time)) for j in range(trace.seeds.size)]
 
 
 def summarise(episodes: list[dict[str, float]]) -> dict[str, dict[str, float]]:

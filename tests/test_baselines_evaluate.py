@@ -59,6 +59,8 @@ def test_cli_rejects_unknown_policy_scenario_and_seeds(tmp_path):
         (("--policy", "missing/model.zip"), "does not exist"),
         (("--scenario", "mars"), "unknown scenario"),
         (("--seeds", "0"), "--seeds"),
+        (("--startup-time", "-1"), "--startup-time"),
+        (("--startup-time", "nan"), "--startup-time"),
     ):
         proc = _run(*args, "--steps", "2", "--out", str(tmp_path / "x"), "--no-progress", "--no-figures")
         assert proc.returncode == 2 and msg in proc.stderr, (args, proc.stderr)
@@ -108,3 +110,34 @@ def test_metrics_match_their_definitions():
     assert s["peak_position_error"]["ci95"] == pytest.approx(
         12.706 * np.std([0.4, 0.3], ddof=1) / math.sqrt(2)
     )  # t, 1 df
+
+
+def test_after_startup_sync_metrics_leave_out_the_start_up():
+    # ε = 2 e here; instants at 0, 0.5, ..., 2.0 s
+    e = np.array([[0.0, 0.0, 0, 0], [0.4, 0.2, 0, 0], [0.1, 0.0, 0, 0], [0.02, 0.01, 0, 0], [0.01, 0.0, 0, 0]])
+    m = episode_metrics(_trace(e))[0]  # t_s = 1 s: instants 1.0, 1.5, 2.0
+    late = 2 * e[2:]
+    assert m["peak_sync_error_after_startup"] == pytest.approx(0.2)
+    assert m["rms_sync_error_after_startup"] == pytest.approx(math.sqrt(np.mean(late**2)))
+    assert m["peak_sync_error"] == pytest.approx(0.8)  # the whole episode still counts the start-up
+    m0 = episode_metrics(_trace(e), startup_time=0.0)[0]
+    assert m0["peak_sync_error_after_startup"] == pytest.approx(m0["peak_sync_error"])
+    assert m0["rms_sync_error_after_startup"] == pytest.approx(m0["rms_sync_error"])
+    assert episode_metrics(_trace(e), startup_time=1.5)[0]["peak_sync_error_after_startup"] == pytest.approx(0.04)
+    short = episode_metrics(_trace(e), startup_time=5.0)[0]  # the episode ended before t_s
+    assert math.isnan(short["peak_sync_error_after_startup"]) and math.isnan(short["rms_sync_error_after_startup"])
+    for bad in (-1.0, math.nan, math.inf, "1"):
+        with pytest.raises(ValueError, match="startup_time"):
+            episode_metrics(_trace(e), startup_time=bad)
+
+
+def test_cli_writes_the_after_startup_metrics(tmp_path):
+    out = tmp_path / "e"
+    proc = _run("--policy", "uncoupled", "--scenario", "asymmetric", "--seeds", "1", "--steps", "300",
+                "--startup-time", "0.5", "--out", str(out), "--no-progress", "--no-figures")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    row = json.loads((out / "summary.json").read_text())[0]
+    assert row["startup_time"] == 0.5
+    assert 0 < row["peak_sync_error_after_startup"] <= row["peak_sync_error"]
+    assert 0 < row["rms_sync_error_after_startup"]
+    assert "peak ε, t ≥ t_s [m]" in (out / "summary.md").read_text()
