@@ -35,6 +35,11 @@ class SyncGains:
     :param k_sync: ``K_ε`` [N/m], direct synchronisation force (>= 0; 0 switches it off).
     :param k_p: ``k_p`` [1/s²], orientation stiffness of the heading realisation (> 0).
     :param k_v: ``k_v`` [1/s], orientation damping of the heading realisation (> 0).
+    :param k_ref: ``ρ`` (dimensionless, >= 0), gain of the *reference-shift* coupling: robot i tracks
+        its target shifted so that its scaled error is driven toward ``x_i + ρ_i (L x)_i / 2 = 0``
+        (``x = c e``, ``L`` the ring Laplacian, ``ρ_i = ρ |c_i|^p`` per axis); 0 (default) switches it off.
+        See :class:`~baselines.synchronous.SynchronousController`.
+    :param k_ref_power: ``p`` (>= 0), the exponent of that schedule on ``|c_i|``.
     """
 
     beta: tuple[float, float] = (200.0, 250.0)
@@ -43,6 +48,8 @@ class SyncGains:
     k_sync: tuple[float, float] = (100.0, 100.0)
     k_p: float = 10.0
     k_v: float = 15.0
+    k_ref: float = 0.0
+    k_ref_power: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "beta", _diag("beta", self.beta, allow_zero=True))
@@ -53,10 +60,14 @@ class SyncGains:
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
                 raise ValueError(f"SyncGains.{name} must be a finite number > 0, got {x!r}")
+        for name in ("k_ref", "k_ref_power"):
+            x = getattr(self, name)
+            if isinstance(x, bool) or not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):
+                raise ValueError(f"SyncGains.{name} must be a finite number >= 0, got {x!r}")
 
     def uncoupled(self) -> SyncGains:
-        """The same tracking gains with the coupling switched off (``β = 0``, ``K_ε = 0``)."""
-        return replace(self, beta=(0.0, 0.0), k_sync=(0.0, 0.0))
+        """The same tracking gains with the coupling switched off (``β = 0``, ``K_ε = 0``, ``k_ref = 0``)."""
+        return replace(self, beta=(0.0, 0.0), k_sync=(0.0, 0.0), k_ref=0.0)
 
 
 #: ``paper``: the values of SPEC §4. ``default``: the paper's structure with ``β`` scaled down so that

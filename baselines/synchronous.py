@@ -47,11 +47,28 @@ cannot produce ``f_i`` (only its component along the heading), so the force is *
 Wheel torques follow from ``(v̇, ω̇)`` with the nominal parameters including the wheel inertia
 (``τ_R = (r/2)(m_eff v̇ + I_eff ω̇ / b)``, ``τ_L = (r/2)(m_eff v̇ − I_eff ω̇ / b)``).
 
-Saturation: the command is limited to ``±torque_limit`` per wheel *with steering priority*: the
-differential part ``(τ_R − τ_L)/2`` is kept (clipped to the limit itself) and the common part
-``(τ_R + τ_L)/2`` is cut to what remains, so the robot keeps turning toward its target instead of
-losing its heading when the drive saturates. While robot i's command is cut, its integral is frozen
+Saturation (``saturation``): by default (``"priority"``) the command is limited to ``±torque_limit``
+per wheel *with steering priority*: the differential part ``(τ_R − τ_L)/2`` is kept (clipped to the
+limit itself) and the common part ``(τ_R + τ_L)/2`` is cut to what remains, so the robot keeps turning
+toward its target instead of losing its heading when the drive saturates. ``"scale"`` scales the whole
+pair ``(τ_R, τ_L)`` by one factor so that the larger one meets the limit, which keeps the ratio of
+push and turn that the law asked for. While robot i's command is cut, its integral is frozen
 (conditional-integration anti-windup).
+
+Coupling options (all off by default, so the paper's law and the defaults are unchanged):
+
+* ``coupling_bound`` ``b`` [m] (Lawton, Beard & Young 2003): every coupling term is bounded, ``Δε`` is
+  replaced by ``b·tanh(Δε/b)`` per axis (and its rate by ``sech²(Δε/b)·Δε̇``) in ``u_i``, ``u̇_i``,
+  ``f_i`` and the integral, so the coupling cannot demand more than ``(β Λ + K_ε/m …)·b`` however far the
+  neighbours are.
+* *Reference-shift coupling* (gain ``SyncGains.k_ref`` ``ρ``, schedule ``k_ref_power`` ``p``): instead of
+  adding a coupling force, robot i tracks a target shifted by its ring disagreement,
+  ``ẽ_i = e_i + c_i⁻¹ z_i``, ``z_i = ρ_i (L x)_i / 2``, ``ρ_i = ρ |c_i|^p`` per axis, ``x = c e`` and
+  ``(L x)_i = Δε_i``; ``z_i`` is bounded by ``coupling_bound`` as above. A tracker that drives ``ẽ_i``
+  to zero drives the team to ``(I + R L / 2) x = 0``: disagreement modes are weakened by
+  ``1/(1 + ρ_i λ/2)`` and the common mode is untouched. The shift goes through the realisation's own
+  steering (the robot *faces* the shifted target), so the coupling is realised in the direction it asks
+  for, unlike a coupling force pushed along the heading. ``ρ = 0`` is the uncoupled law exactly.
 """
 
 from __future__ import annotations
@@ -66,9 +83,10 @@ from sync_formation_env.observation import OBS_INDEX
 from .gains import SyncGains
 from .policy import action_bounds, check_obs, reset_ids
 
-__all__ = ["SynchronousController", "REALISATIONS", "WorldObs", "forward_acceleration", "world_obs"]
+__all__ = ["SynchronousController", "REALISATIONS", "SATURATIONS", "WorldObs", "forward_acceleration", "world_obs"]
 
 REALISATIONS = ("heading", "heading_scaled", "heading_velocity", "offaxle")
+SATURATIONS = ("priority", "scale")
 
 _I = OBS_INDEX
 _BODY_PAIRS = ("e_fwd", "e_dot_fwd", "qd_dot_fwd", "qd_ddot_fwd")  # consecutive (fwd, lat) pairs
@@ -155,6 +173,10 @@ class SynchronousController:
     :param steering_feedforward: ``heading``, ``heading_scaled``: include ``θ̈^d`` and ``θ̇^d`` in the
         steering law (the paper's computed torque); ``False`` steers with ``k_p wrap(θ^d − θ) − k_v ω``.
         ``None`` (default): on for ``heading`` (the paper's law), off for the other realisations.
+    :param coupling_bound: ``b`` [m] (> 0, ``inf`` = unbounded, the default): tanh bound of every coupling
+        term (module docstring).
+    :param saturation: ``"priority"`` (default: steering first) or ``"scale"`` (the whole wheel pair
+        scaled by one factor), see the module docstring.
     """
 
     def __init__(
@@ -170,6 +192,8 @@ class SynchronousController:
         anti_windup: bool = True,
         integral_leak: float = 1.0,
         steering_feedforward: bool | None = None,
+        coupling_bound: float = math.inf,
+        saturation: str = "priority",
     ) -> None:
         if realisation not in REALISATIONS:
             raise ValueError(f"realisation must be one of {REALISATIONS}, got {realisation!r}")
@@ -200,6 +224,12 @@ class SynchronousController:
                 f"integral_leak must be < 1/control_dt = {1 / config.control_dt:g} 1/s, got {integral_leak!r}"
             )
         self.integral_leak = float(integral_leak)
+        if not (isinstance(coupling_bound, (int, float)) and coupling_bound > 0) or math.isnan(coupling_bound):
+            raise ValueError(f"coupling_bound must be a number > 0 m (inf: unbounded), got {coupling_bound!r}")
+        self.coupling_bound = float(coupling_bound)
+        if saturation not in SATURATIONS:
+            raise ValueError(f"saturation must be one of {SATURATIONS}, got {saturation!r}")
+        self.saturation = saturation
         if steering_feedforward is None:
             steering_feedforward = realisation == "heading"
         self.steering_feedforward = bool(steering_feedforward)
@@ -239,7 +269,8 @@ class SynchronousController:
         if self.integral.shape[0] != x.shape[0]:
             self.reset(x.shape[0])
         torque, d_sync = self.torques(x)
-        torque, cut = self._limit(torque, self.config.torque_limit)
+        limit = self._limit if self.saturation == "priority" else self._limit_scaled
+        torque, cut = limit(torque, self.config.torque_limit)
         self.saturated = cut
         step = self.dt * d_sync
         if self.anti_windup:
@@ -259,8 +290,7 @@ class SynchronousController:
         :param q_dot: the velocity of the controlled point [m/s].
         :returns: ``(f, Δε, velocity_ref)``: the force [N], ``ε_i − ε_{i−1}`` [m] and ``c⁻¹ u`` [m/s].
         """
-        d_sync = w.sync - w.sync_prev
-        d_sync_dot = w.sync_dot - w.sync_prev_dot
+        d_sync, d_sync_dot = self._bounded(w.sync - w.sync_prev, w.sync_dot - w.sync_prev_dot)
         beta, lam = self._beta, self._lam
         c, c_dot = w.c, w.c_dot
         big_e = c * e + beta * self.integral
@@ -283,6 +313,8 @@ class SynchronousController:
         Updates the forward/reverse flag of the heading realisations, not the integral.
         """
         w = WorldObs(obs)
+        if self.gains.k_ref > 0:
+            self._shift_reference(w)
         if self.realisation == "offaxle":
             v_dot, w_dot, d_sync = self._offaxle(w)
         else:
@@ -293,6 +325,27 @@ class SynchronousController:
         return np.stack([common + diff, common - diff], axis=-1), d_sync
 
     # ------------------------------------------------------------------------------------------
+    def _bounded(self, x: np.ndarray, x_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``b·tanh(x/b)`` and its rate ``sech²(x/b)·ẋ`` (``x`` itself when the bound is infinite)."""
+        b = self.coupling_bound
+        if math.isinf(b):
+            return x, x_dot
+        th = np.tanh(x / b)
+        return b * th, (1.0 - th * th) * x_dot
+
+    def _shift_reference(self, w: WorldObs) -> None:
+        """Reference-shift coupling: ``e ← e + c⁻¹ z``, ``ė ← ė + d/dt(c⁻¹ z)``, ``z = ρ |c|^p (L x) / 2`` (bounded)."""
+        g = self.gains
+        c, c_dot = w.c, w.c_dot
+        abs_c = np.abs(c)
+        rho = 0.5 * g.k_ref * abs_c**g.k_ref_power
+        # d/dt |c|^p = p |c|^(p-1) sign(c) ċ = p |c|^p ċ / c
+        rho_dot = rho * g.k_ref_power * c_dot / c
+        lx, lx_dot = w.sync - w.sync_prev, w.sync_dot - w.sync_prev_dot
+        z, z_dot = self._bounded(rho * lx, rho * lx_dot + rho_dot * lx)
+        w.e = w.e + z / c
+        w.e_dot = w.e_dot + z_dot / c - z * c_dot / (c * c)
+
     def _facing(self, bearing: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """``θ^d`` from a bearing: the bearing itself, or the bearing + π while driving backwards."""
         if not self.reverse:
@@ -336,6 +389,16 @@ class SynchronousController:
         a_fwd = a[..., 0] * w.cos + a[..., 1] * w.sin
         a_lat = -a[..., 0] * w.sin + a[..., 1] * w.cos
         return a_fwd + L * w.omega**2, (a_lat - w.v * w.omega) / L, d_sync
+
+    @staticmethod
+    def _limit_scaled(torque: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:
+        """Both wheels scaled by one factor so that the larger meets the limit; the 'was cut' mask ``(B, N)``."""
+        if math.isinf(limit):
+            return torque, np.zeros(torque.shape[:2], dtype=bool)
+        peak = np.max(np.abs(torque), axis=-1)
+        cut = peak > limit
+        factor = np.where(cut, limit / np.where(cut, peak, 1.0), 1.0)
+        return torque * factor[..., None], cut
 
     @staticmethod
     def _limit(torque: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,311 @@
+"""Does synchronisation pay? Coupled laws against their uncoupled ablations on asymmetric formations.
+
+``python -m baselines.sync_study --draws 20 --out results/sync_study`` runs every candidate pair of
+:data:`CANDIDATES` (a coupled law and the same law with its coupling gains at zero) on the
+``asymmetric`` preset and on ``--draws`` procedural formations (:func:`~sync_formation_env.generate_formation`
+with :data:`STUDY_RANGES`: N = 4 or 5, asymmetric angle sets, the first seeds of the *test* split),
+with unlimited torque and with 50 N·m, one episode each (seed 0: these formations have no reset noise),
+and checks the criteria of the study:
+
+* unlimited torque, on ``asymmetric`` and on the median draw (median over draws of the per-draw ratio
+  coupled / uncoupled): RMS ε after the start-up ≤ ½, peak ε after the start-up ≤ ⅓, RMS position
+  error ≤ 1.1;
+* 50 N·m: on every draw the coupled law does not end early where the uncoupled one does not, and its
+  RMS ε after the start-up is no higher than the uncoupled one's on the median draw;
+* ``paper`` preset, 50 N·m: the coupled law's final position error < 0.01 m.
+
+It writes ``rows.json`` (one row per formation, torque limit and candidate, with both laws' metrics),
+``summary.json`` and ``summary.md`` (the criteria, the medians and the worst draw per candidate).
+Each formation is its own engine (the formations differ); a policy is evaluated once per formation and
+torque limit even when several candidates share it (the uncoupled ablations mostly coincide).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sync_formation_env import EnvConfig, FormationRanges, formation_seeds, generate_formation, make_config
+
+from . import make_policy
+from .gains import gain_preset
+from .metrics import episode_metrics
+from .rollout import run_episodes
+
+__all__ = ["CANDIDATES", "STUDY_RANGES", "Candidate", "study_formations", "run_study", "summary_markdown", "main"]
+
+#: the family judged on: N = 4 or 5, asymmetric angle sets, the other ranges at their defaults
+STUDY_RANGES = FormationRanges(n_robots=(4, 5), asymmetric=True)
+
+_RATIO_KEYS = ("rms_sync_error_after_startup", "peak_sync_error_after_startup", "rms_position_error")
+_BOUNDS = {"rms_sync_error_after_startup": 0.5, "peak_sync_error_after_startup": 1.0 / 3.0, "rms_position_error": 1.1}
+
+
+@dataclasses.dataclass(frozen=True)
+class Candidate:
+    """A coupled law and its uncoupled ablation, each a :func:`~baselines.make_policy` name with keywords.
+
+    :param description: one line for the tables.
+    :param coupled: ``(policy name, keywords)`` of the coupled law.
+    :param uncoupled: ``(policy name, keywords)`` of the same law with the coupling gains at zero.
+    """
+
+    description: str
+    coupled: tuple[str, dict[str, Any]]
+    uncoupled: tuple[str, dict[str, Any]]
+
+
+def _ff(**kw: Any) -> dict[str, Any]:
+    return {"steering_feedforward": True, **kw}
+
+
+def _ref(rho: float, power: float, **kw: Any) -> dict[str, Any]:
+    gains = dataclasses.replace(gain_preset("default").uncoupled(), k_ref=rho, k_ref_power=power)
+    return _ff(gains=gains, **kw)
+
+
+#: the candidate pairs (the default ``synchronous`` first)
+CANDIDATES: dict[str, Candidate] = {
+    "default": Candidate("the default synchronous / uncoupled (heading_scaled, no steering feed-forward)",
+                         ("synchronous", {}), ("uncoupled", {})),
+    "paper": Candidate("the paper's realisation (heading, F = f·h, with feed-forward)",
+                       ("synchronous-heading-default", {}), ("uncoupled-heading-default", {})),
+    "feedforward": Candidate("heading_scaled with the steering feed-forward, the SPEC coupling force",
+                             ("synchronous", _ff()), ("uncoupled", _ff())),
+    "bounded": Candidate("as feedforward, every coupling term bounded by 5 cm·tanh (Lawton-Beard-Young)",
+                         ("synchronous", _ff(coupling_bound=0.05)), ("uncoupled", _ff())),
+    "feedforward-scale": Candidate("as feedforward, saturation scales the whole wheel pair",
+                                   ("synchronous", _ff(saturation="scale")), ("uncoupled", _ff(saturation="scale"))),
+    "reference": Candidate("heading_scaled + feed-forward, reference-shift coupling ρ = 0.1 |c|",
+                           ("synchronous", _ref(0.1, 1.0)), ("uncoupled", _ff())),
+    "reference-bounded": Candidate("reference-shift coupling ρ = 0.3 |c|, shift bounded by 5 cm·tanh",
+                                   ("synchronous", _ref(0.3, 1.0, coupling_bound=0.05)), ("uncoupled", _ff())),
+}  # fmt: skip
+
+
+def study_formations(draws: int, ranges: FormationRanges = STUDY_RANGES) -> list[tuple[str, int | None, EnvConfig]]:
+    """``asymmetric`` and the first ``draws`` test-split formations: ``(name, formation seed, config)``.
+
+    :param draws: number of procedural formations (>= 0).
+    :param ranges: the ranges they are drawn from.
+    """
+    if isinstance(draws, bool) or not isinstance(draws, int) or draws < 0:
+        raise ValueError(f"draws must be an integer >= 0, got {draws!r}")
+    out: list[tuple[str, int | None, EnvConfig]] = [("asymmetric", None, make_config("asymmetric"))]
+    for seed in formation_seeds("test", draws) if draws else ():
+        out.append((f"draw-{seed}", seed, generate_formation(seed, ranges)))
+    return out
+
+
+def _limited(cfg: EnvConfig, torque_limit: float) -> EnvConfig:
+    over: dict[str, Any] = {"torque_limit": torque_limit}
+    if math.isinf(torque_limit):
+        over["action_mode"] = "physical"
+    return dataclasses.replace(cfg, **over)
+
+
+def _key(spec: tuple[str, dict[str, Any]]) -> str:
+    return spec[0] + repr(sorted(spec[1].items()))
+
+
+def _metrics(cfg: EnvConfig, spec: tuple[str, dict[str, Any]], steps: int | None, startup: float) -> dict[str, float]:
+    name, kwargs = spec
+    trace = run_episodes(cfg, make_policy(name, cfg, **kwargs), [0], max_steps=steps)
+    m = episode_metrics(trace, startup_time=startup)[0]
+    s = np.linalg.norm(trace.sync_error[:, 0], axis=-1).max(axis=1)
+    late = np.where(trace.valid[:, 0] & (trace.time >= startup - 1e-9), s, -np.inf)
+    m["time_of_peak_sync_after_startup"] = (
+        float(trace.time[int(np.argmax(late))]) if np.isfinite(late).any() else math.nan
+    )
+    return m
+
+
+def _ratio(a: float, b: float) -> float:
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.nan
+    return a / b if b > 0 else (1.0 if a == 0 else math.inf)
+
+
+def run_study(
+    candidates: list[str],
+    draws: int,
+    torque_limits: list[float],
+    steps: int | None = None,
+    startup_time: float = 1.0,
+    progress: bool = True,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Run the study; returns ``(rows, summary)`` (see the module docstring).
+
+    :param candidates: names in :data:`CANDIDATES`.
+    :param draws: number of procedural formations besides ``asymmetric``.
+    :param torque_limits: torque limits [N·m] (``inf``: unlimited).
+    :param steps: cap on the steps per episode (default: the whole horizon).
+    :param startup_time: ``t_s`` [s] of the after-start-up metrics.
+    :param progress: print one line per formation to stderr.
+    """
+    unknown = [c for c in candidates if c not in CANDIDATES]
+    if unknown or not candidates:
+        raise ValueError(f"unknown candidate(s) {unknown}; available: {', '.join(CANDIDATES)}")
+    for tl in torque_limits:
+        if not (tl > 0):
+            raise ValueError(f"torque limits must be > 0 N·m (inf: unlimited), got {tl!r}")
+    forms = study_formations(draws)
+    rows: list[dict[str, Any]] = []
+    for fname, fseed, base in forms:
+        for tl in torque_limits:
+            cfg = _limited(base, tl)
+            cache: dict[str, dict[str, float]] = {}
+            for cname in candidates:
+                cand = CANDIDATES[cname]
+                res = {}
+                for role, spec in (("coupled", cand.coupled), ("uncoupled", cand.uncoupled)):
+                    k = _key(spec)
+                    if k not in cache:
+                        cache[k] = _metrics(cfg, spec, steps, startup_time)
+                    res[role] = cache[k]
+                row = {
+                    "candidate": cname, "formation": fname, "formation_seed": fseed, "n_robots": base.n_robots,
+                    "centre": type(base.formation.centre).__name__, "torque_limit": tl,
+                    "coupled": res["coupled"], "uncoupled": res["uncoupled"],
+                    "ratio": {k: _ratio(res["coupled"][k], res["uncoupled"][k]) for k in _RATIO_KEYS + ("rms_sync_error",)},
+                }  # fmt: skip
+                rows.append(row)
+            if progress:
+                print(f"sync_study: {fname} τ_max={tl:g} done", file=sys.stderr, flush=True)
+    paper = {}
+    if 50.0 in torque_limits:
+        cfg = make_config("paper")
+        for cname in candidates:
+            paper[cname] = _metrics(cfg, CANDIDATES[cname].coupled, steps, startup_time)["final_position_error"]
+    return rows, _summarise(rows, candidates, torque_limits, paper)
+
+
+def _summarise(
+    rows: list[dict[str, Any]], candidates: list[str], torque_limits: list[float], paper: dict[str, float]
+) -> list[dict[str, Any]]:
+    out = []
+    for cname in candidates:
+        for tl in torque_limits:
+            mine = [r for r in rows if r["candidate"] == cname and r["torque_limit"] == tl]
+            asym = next(r for r in mine if r["formation"] == "asymmetric")
+            drawn = [r for r in mine if r["formation"] != "asymmetric"]
+            entry: dict[str, Any] = {"candidate": cname, "torque_limit": tl, "draws": len(drawn)}
+            entry["asymmetric_ratio"] = asym["ratio"]
+            med: dict[str, float] = {}
+            worst: dict[str, Any] = {}
+            for k in _RATIO_KEYS + ("rms_sync_error",):
+                vals = np.array([r["ratio"][k] for r in drawn], dtype=float)
+                med[k] = float(np.nanmedian(vals)) if np.isfinite(vals).any() else math.nan
+                if np.isfinite(vals).any():
+                    j = int(np.nanargmax(np.where(np.isnan(vals), -np.inf, vals)))
+                    worst[k] = {"formation": drawn[j]["formation"], "ratio": float(vals[j])}
+            entry["median_ratio"], entry["worst_draw"] = med, worst
+            entry["ended_early_coupled_only"] = [
+                r["formation"] for r in mine if r["coupled"]["terminated"] and not r["uncoupled"]["terminated"]
+            ]
+            if math.isinf(tl):
+                checks = {}
+                for k, bound in _BOUNDS.items():
+                    checks[f"asymmetric {k} <= {bound:.3g}"] = bool(asym["ratio"][k] <= bound)
+                    checks[f"median {k} <= {bound:.3g}"] = bool(med[k] <= bound) if drawn else None
+            else:
+                checks = {
+                    "no early end where uncoupled has none": not entry["ended_early_coupled_only"],
+                    "median rms_sync_error_after_startup <= 1": bool(med["rms_sync_error_after_startup"] <= 1.0)
+                    if drawn
+                    else None,
+                }
+                if cname in paper and tl == 50.0:
+                    entry["paper_final_position_error"] = paper[cname]
+                    checks["paper final e < 0.01 m"] = bool(paper[cname] < 0.01)
+            entry["checks"] = checks
+            entry["meets_all"] = all(v for v in checks.values() if v is not None)
+            out.append(entry)
+    return out
+
+
+def _json_safe(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    return x
+
+
+def _fmt(x: float) -> str:
+    return "–" if not math.isfinite(x) else f"{x:.3g}"
+
+
+def summary_markdown(summary: list[dict[str, Any]]) -> str:
+    """The summary as Markdown: one line per candidate and torque limit, then the per-draw ratios."""
+    head = ("| candidate | τ_max | formation(s) | RMS ε, t ≥ t_s | peak ε, t ≥ t_s | RMS e | RMS ε (all t) | "
+            "early end, coupled only | meets all |")  # fmt: skip
+    lines = [head, "|" + "---|" * 9]
+    for s in summary:
+        tl = "∞" if math.isinf(s["torque_limit"]) else f"{s['torque_limit']:g}"
+        a, m = s["asymmetric_ratio"], s["median_ratio"]
+        cols = [("`asymmetric`", a), (f"median of {s['draws']}", m)]
+        for label, r in cols:
+            early = ", ".join(s["ended_early_coupled_only"]) or "none"
+            vals = " | ".join(_fmt(r.get(k, math.nan)) for k in _RATIO_KEYS + ("rms_sync_error",))
+            lines.append(
+                f"| {s['candidate']} | {tl} | {label} | {vals} | {early} | {'yes' if s['meets_all'] else 'no'} |"
+            )
+        w = s["worst_draw"]
+        if w:
+            vals = " | ".join(f"{_fmt(w[k]['ratio'])} ({w[k]['formation']})" if k in w else "–"
+                              for k in _RATIO_KEYS + ("rms_sync_error",))  # fmt: skip
+            lines.append(f"| {s['candidate']} | {tl} | worst draw | {vals} | | |")
+    lines.append("")
+    lines.append("Ratios coupled / uncoupled (same law, coupling gains at zero); t_s = the start-up left out.")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m baselines.sync_study", description=__doc__.split("\n\n")[0])
+    p.add_argument("--candidates", nargs="+", default=list(CANDIDATES), help=f"of: {', '.join(CANDIDATES)}")
+    p.add_argument("--draws", type=int, default=20, help="procedural formations besides `asymmetric` (default 20)")
+    p.add_argument("--torque-limit", nargs="+", default=["inf", "50"], help="τ_max [N·m] ('inf' = unlimited)")
+    p.add_argument("--steps", type=int, default=None, help="cap the steps per episode (default: the whole horizon)")
+    p.add_argument("--startup-time", type=float, default=1.0, help="t_s [s] of the after-start-up metrics")
+    p.add_argument("--out", default="results/sync_study", help="output folder")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines")
+    args = p.parse_args(argv)
+    try:
+        limits = []
+        for t in args.torque_limit:
+            try:
+                limits.append(float(t))
+            except ValueError:
+                raise ValueError(f"--torque-limit must be numbers or 'inf', got {t!r}") from None
+        if args.draws < 0:
+            raise ValueError(f"--draws must be >= 0, got {args.draws}")
+        if args.steps is not None and args.steps < 1:
+            raise ValueError(f"--steps must be >= 1, got {args.steps}")
+        if not (math.isfinite(args.startup_time) and args.startup_time >= 0):
+            raise ValueError(f"--startup-time must be a finite number >= 0 s, got {args.startup_time}")
+        rows, summary = run_study(args.candidates, args.draws, limits, args.steps, args.startup_time,
+                                  progress=not args.no_progress)  # fmt: skip
+    except ValueError as exc:
+        p.error(str(exc))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "rows.json").write_text(json.dumps(_json_safe(rows), indent=1))
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=1))
+    md = summary_markdown(summary)
+    (out / "summary.md").write_text(md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
