@@ -13,7 +13,17 @@ small can the peak synchronisation error be at all.
   heading is at most ``a_max α_max t⁴/8``, along it at most ``a_max t²/2``; targets that move faster
   leave errors that no controller can avoid.
 
-``python -m baselines.coupling_analysis`` prints both for the ``asymmetric`` preset.
+* :func:`least_change_synchronisation`: for given errors ``e_i`` and coupling parameters ``c_i`` at one
+  instant, the errors ``e'_i`` closest to them (least squares) whose ring disagreement is a fraction
+  ``s`` of theirs. Per axis, with ``x̄ = Σ_i (e_i/c_i) / Σ_i c_i⁻²`` (the common scaled error that the
+  team reaches with the least change) and the residual ``r_i = e_i − x̄/c_i``:
+  ``e'_i = x̄/c_i + s r_i``. Then ``ε' = s ε`` exactly and ``Σ_i ‖e'_i‖² = Σ_i ‖x̄/c_i‖² + s² Σ_i ‖r_i‖²
+  <= Σ_i ‖e_i‖²`` (``Σ_i r_i/c_i = 0``): for any motion of the team there is, at every instant, a
+  configuration with ``s`` times its synchronisation error and *no larger* position error. Shrinking ε
+  does not have to cost position error; it costs tracking: each robot has to remove ``1 − s`` of its
+  residual ``r_i``.
+
+``python -m baselines.coupling_analysis`` prints the first two for the ``asymmetric`` preset.
 """
 
 from __future__ import annotations
@@ -27,7 +37,7 @@ from sync_formation_env.formation import evaluate_formation
 
 from .synchronous import forward_acceleration
 
-__all__ = ["realised_coupling_min_eigenvalue", "startup_sync_lower_bound"]
+__all__ = ["least_change_synchronisation", "realised_coupling_min_eigenvalue", "startup_sync_lower_bound"]
 
 
 def _ring_laplacian(n: int) -> np.ndarray:
@@ -100,6 +110,28 @@ def startup_sync_lower_bound(config: EnvConfig, horizon: float = 1.0, samples: i
     bound = np.linalg.norm(np.maximum(per_axis, 0.0), axis=-1)  # (T, N)
     k, i = np.unravel_index(int(bound.argmax()), bound.shape)
     return float(bound[k, i]), int(i), float(t[k])
+
+
+def least_change_synchronisation(c: np.ndarray, e: np.ndarray, shrink: float) -> np.ndarray:
+    """The errors closest to ``e`` whose ring synchronisation error is ``shrink`` times theirs (module docstring).
+
+    :param c: diagonals of ``c_i``, shape ``(..., N, 2)`` (no zero entry).
+    :param e: position errors ``e_i`` [m], the same shape.
+    :param shrink: ``s`` in [0, 1]: 0 gives a perfectly synchronised team, 1 returns ``e``.
+    :returns: ``e'`` [m], the shape of ``e``.
+    """
+    c = np.asarray(c, dtype=float)
+    e = np.asarray(e, dtype=float)
+    if c.shape != e.shape or c.ndim < 2 or c.shape[-1] != 2 or c.shape[-2] < 2:
+        raise ValueError(f"c and e must have the same shape (..., N, 2), got {c.shape} and {e.shape}")
+    if not (np.all(np.isfinite(c)) and np.all(c != 0) and np.all(np.isfinite(e))):
+        raise ValueError("c must be finite and non-zero, e finite")
+    if not (isinstance(shrink, (int, float)) and 0.0 <= shrink <= 1.0):
+        raise ValueError(f"shrink must be a number in [0, 1], got {shrink!r}")
+    inv = 1.0 / c
+    x_bar = np.sum(e * inv, axis=-2, keepdims=True) / np.sum(inv * inv, axis=-2, keepdims=True)
+    common = x_bar * inv
+    return common + shrink * (e - common)
 
 
 def main() -> None:

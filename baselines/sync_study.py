@@ -16,8 +16,9 @@ and checks the criteria of the study:
 
 It writes ``rows.json`` (one row per formation, torque limit and candidate, with both laws' metrics),
 ``summary.json`` and ``summary.md`` (the criteria, the medians and the worst draw per candidate).
-Each formation is its own engine (the formations differ); a policy is evaluated once per formation and
-torque limit even when several candidates share it (the uncoupled ablations mostly coincide).
+Each formation and torque limit is one batched engine with one environment per distinct policy (a
+policy shared by several candidates, as most uncoupled ablations are, runs once); the formations differ,
+so they cannot share an engine.
 """
 
 from __future__ import annotations
@@ -115,16 +116,37 @@ def _key(spec: tuple[str, dict[str, Any]]) -> str:
     return spec[0] + repr(sorted(spec[1].items()))
 
 
-def _metrics(cfg: EnvConfig, spec: tuple[str, dict[str, Any]], steps: int | None, startup: float) -> dict[str, float]:
-    name, kwargs = spec
-    trace = run_episodes(cfg, make_policy(name, cfg, **kwargs), [0], max_steps=steps)
-    m = episode_metrics(trace, startup_time=startup)[0]
-    s = np.linalg.norm(trace.sync_error[:, 0], axis=-1).max(axis=1)
-    late = np.where(trace.valid[:, 0] & (trace.time >= startup - 1e-9), s, -np.inf)
-    m["time_of_peak_sync_after_startup"] = (
-        float(trace.time[int(np.argmax(late))]) if np.isfinite(late).any() else math.nan
-    )
-    return m
+class _Stacked:
+    """Several policies side by side in one batch: environment ``k`` is driven by ``policies[k]``."""
+
+    def __init__(self, policies: list[Any]) -> None:
+        self.policies = policies
+
+    def reset(self, batch_size: int, env_ids: np.ndarray | None = None) -> None:
+        if batch_size != len(self.policies) or env_ids is not None:
+            raise ValueError("a stacked policy runs one environment per policy and resets them all at once")
+        for pol in self.policies:
+            pol.reset(1)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([pol(obs[k : k + 1]) for k, pol in enumerate(self.policies)], axis=0)
+
+
+def _metrics_many(
+    cfg: EnvConfig, specs: list[tuple[str, dict[str, Any]]], steps: int | None, startup: float
+) -> list[dict[str, float]]:
+    """Metrics of one episode (seed 0) per policy spec, all in one batched engine (bit for bit the
+    same as separate runs: the engine's environments are independent)."""
+    policy = _Stacked([make_policy(name, cfg, **kwargs) for name, kwargs in specs])
+    trace = run_episodes(cfg, policy, [0] * len(specs), max_steps=steps)
+    out = episode_metrics(trace, startup_time=startup)
+    for j, m in enumerate(out):
+        s = np.linalg.norm(trace.sync_error[:, j], axis=-1).max(axis=1)
+        late = np.where(trace.valid[:, j] & (trace.time >= startup - 1e-9), s, -np.inf)
+        m["time_of_peak_sync_after_startup"] = (
+            float(trace.time[int(np.argmax(late))]) if np.isfinite(late).any() else math.nan
+        )
+    return out
 
 
 def _ratio(a: float, b: float) -> float:
@@ -161,15 +183,16 @@ def run_study(
     for fname, fseed, base in forms:
         for tl in torque_limits:
             cfg = _limited(base, tl)
-            cache: dict[str, dict[str, float]] = {}
+            specs: dict[str, tuple[str, dict[str, Any]]] = {}
+            for cname in candidates:
+                for spec in (CANDIDATES[cname].coupled, CANDIDATES[cname].uncoupled):
+                    specs.setdefault(_key(spec), spec)
+            cache = dict(zip(specs, _metrics_many(cfg, list(specs.values()), steps, startup_time), strict=True))
             for cname in candidates:
                 cand = CANDIDATES[cname]
-                res = {}
-                for role, spec in (("coupled", cand.coupled), ("uncoupled", cand.uncoupled)):
-                    k = _key(spec)
-                    if k not in cache:
-                        cache[k] = _metrics(cfg, spec, steps, startup_time)
-                    res[role] = cache[k]
+                res = {
+                    role: cache[_key(spec)] for role, spec in (("coupled", cand.coupled), ("uncoupled", cand.uncoupled))
+                }
                 row = {
                     "candidate": cname, "formation": fname, "formation_seed": fseed, "n_robots": base.n_robots,
                     "centre": type(base.formation.centre).__name__, "torque_limit": tl,
@@ -182,8 +205,9 @@ def run_study(
     paper = {}
     if 50.0 in torque_limits:
         cfg = make_config("paper")
-        for cname in candidates:
-            paper[cname] = _metrics(cfg, CANDIDATES[cname].coupled, steps, startup_time)["final_position_error"]
+        specs = [CANDIDATES[c].coupled for c in candidates]
+        for cname, m in zip(candidates, _metrics_many(cfg, specs, steps, startup_time), strict=True):
+            paper[cname] = m["final_position_error"]
     return rows, _summarise(rows, candidates, torque_limits, paper)
 
 

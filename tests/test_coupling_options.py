@@ -145,3 +145,30 @@ def test_scale_saturation_through_the_controller():
     act = ctl(obs)
     assert np.all(np.abs(act) <= 1.0) and np.any(ctl.saturated)
     np.testing.assert_allclose(act[..., 0] * raw[..., 1], act[..., 1] * raw[..., 0], rtol=1e-4, atol=1e-6)
+
+
+def test_least_change_synchronisation_shrinks_eps_without_raising_the_position_error():
+    from baselines.coupling_analysis import least_change_synchronisation
+
+    rng = np.random.default_rng(0)
+    c = rng.choice([-1, 1], size=(50, 5, 2)) * rng.uniform(1.0, 60.0, size=(50, 5, 2))
+    e = rng.normal(0.0, 0.1, size=(50, 5, 2))
+
+    def eps(err):
+        x = c * err
+        return x - np.roll(x, -1, axis=-2)
+
+    for s in (0.0, 1 / 3, 0.5, 1.0):
+        e2 = least_change_synchronisation(c, e, s)
+        np.testing.assert_allclose(eps(e2), s * eps(e), atol=1e-10)
+        assert np.all(np.sum(e2**2, axis=(-2, -1)) <= np.sum(e**2, axis=(-2, -1)) + 1e-15)
+    np.testing.assert_allclose(least_change_synchronisation(c, e, 1.0), e)
+    # the least change: no other synchronised configuration (common x̄) is closer
+    e0 = least_change_synchronisation(c, e, 0.0)
+    x_other = (c * e0)[..., :1, :] * 1.05
+    assert np.all(np.sum((x_other / c - e) ** 2, axis=(-2, -1)) >= np.sum((e0 - e) ** 2, axis=(-2, -1)))
+    for bad in ({"shrink": 1.5}, {"shrink": -0.1}):
+        with pytest.raises(ValueError, match="shrink"):
+            least_change_synchronisation(c, e, **bad)
+    with pytest.raises(ValueError, match="non-zero"):
+        least_change_synchronisation(np.zeros_like(c), e, 0.5)

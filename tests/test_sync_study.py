@@ -88,3 +88,19 @@ def test_cli_smoke_run(tmp_path):
     assert "| default | ∞ | `asymmetric` |" in (out / "summary.md").read_text()
     bad = subprocess.run(cmd[:3] + ["--candidates", "nope"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "unknown candidate" in bad.stderr
+
+
+def test_stacked_batch_equals_separate_runs():
+    from baselines import make_policy
+    from baselines.metrics import episode_metrics
+    from baselines.rollout import run_episodes
+    from baselines.sync_study import _limited, _metrics_many
+    from sync_formation_env import make_config
+
+    cfg = _limited(make_config("asymmetric"), 50.0)
+    specs = [CANDIDATES["default"].coupled, CANDIDATES["reference"].coupled, CANDIDATES["default"].uncoupled]
+    many = _metrics_many(cfg, specs, 150, 0.2)
+    for spec, m in zip(specs, many, strict=True):
+        one = episode_metrics(run_episodes(cfg, make_policy(spec[0], cfg, **spec[1]), [0], max_steps=150), 0.05, 0.2)
+        for k, v in one[0].items():
+            assert v == m[k] or (math.isnan(v) and math.isnan(m[k])), (spec, k)
