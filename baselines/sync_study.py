@@ -40,7 +40,9 @@ from .gains import gain_preset
 from .metrics import episode_metrics
 from .rollout import run_episodes
 
-__all__ = ["CANDIDATES", "STUDY_RANGES", "Candidate", "study_formations", "run_study", "summary_markdown", "main"]
+__all__ = [
+    "CANDIDATES", "STUDY_RANGES", "Candidate", "study_formations", "run_study", "resummarise", "summary_markdown", "main",
+]  # fmt: skip
 
 #: the family judged on: N = 4 or 5, asymmetric angle sets, the other ranges at their defaults
 STUDY_RANGES = FormationRanges(n_robots=(4, 5), asymmetric=True)
@@ -150,8 +152,12 @@ def _metrics_many(
 
 
 def _ratio(a: float, b: float) -> float:
-    if not (math.isfinite(a) and math.isfinite(b)):
+    """``a / b``; a coupled metric that is missing (NaN: the episode ended before t_s) or infinite while
+    the uncoupled one is finite counts as the worst ratio, ``inf``."""
+    if math.isnan(b) or math.isinf(b):
         return math.nan
+    if math.isnan(a) or math.isinf(a):
+        return math.inf
     return a / b if b > 0 else (1.0 if a == 0 else math.inf)
 
 
@@ -226,9 +232,10 @@ def _summarise(
             worst: dict[str, Any] = {}
             for k in _RATIO_KEYS + ("rms_sync_error",):
                 vals = np.array([r["ratio"][k] for r in drawn], dtype=float)
-                med[k] = float(np.nanmedian(vals)) if np.isfinite(vals).any() else math.nan
-                if np.isfinite(vals).any():
-                    j = int(np.nanargmax(np.where(np.isnan(vals), -np.inf, vals)))
+                defined = ~np.isnan(vals)
+                med[k] = float(np.median(vals[defined])) if defined.any() else math.nan
+                if defined.any():
+                    j = int(np.argmax(np.where(defined, vals, -np.inf)))
                     worst[k] = {"formation": drawn[j]["formation"], "ratio": float(vals[j])}
             entry["median_ratio"], entry["worst_draw"] = med, worst
             entry["ended_early_coupled_only"] = [
@@ -266,7 +273,9 @@ def _json_safe(x: Any) -> Any:
 
 
 def _fmt(x: float) -> str:
-    return "–" if not math.isfinite(x) else f"{x:.3g}"
+    if math.isinf(x):
+        return "∞"  # the coupled episode ended before t_s, or diverged
+    return "–" if math.isnan(x) else f"{x:.3g}"
 
 
 def summary_markdown(summary: list[dict[str, Any]]) -> str:
@@ -303,7 +312,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--startup-time", type=float, default=1.0, help="t_s [s] of the after-start-up metrics")
     p.add_argument("--out", default="results/sync_study", help="output folder")
     p.add_argument("--no-progress", action="store_true", help="no progress lines")
+    p.add_argument("--from-rows", default=None,
+                   help="re-summarise a rows.json of an earlier run instead of running (ratios recomputed)")  # fmt: skip
     args = p.parse_args(argv)
+    if args.from_rows is not None:
+        try:
+            src = Path(args.from_rows)
+            old = src.with_name("summary.json")
+            paper = {}
+            if old.is_file():  # the paper final errors of that run, if it wrote them
+                for e in json.loads(old.read_text()):
+                    if "paper_final_position_error" in e:
+                        paper[e["candidate"]] = float(_from_json(e["paper_final_position_error"]))
+            rows, summary = resummarise(json.loads(src.read_text()), paper)
+        except (OSError, ValueError, KeyError) as exc:
+            p.error(f"--from-rows {args.from_rows}: {exc}")
+        return _write(Path(args.out), rows, summary)
     try:
         limits = []
         for t in args.torque_limit:
@@ -321,7 +345,10 @@ def main(argv: list[str] | None = None) -> int:
                                   progress=not args.no_progress)  # fmt: skip
     except ValueError as exc:
         p.error(str(exc))
-    out = Path(args.out)
+    return _write(Path(args.out), rows, summary)
+
+
+def _write(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]]) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / "rows.json").write_text(json.dumps(_json_safe(rows), indent=1))
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=1))
@@ -329,6 +356,36 @@ def main(argv: list[str] | None = None) -> int:
     (out / "summary.md").write_text(md)
     print(md)
     return 0
+
+
+def _from_json(x: Any) -> Any:
+    if x is None:
+        return math.nan
+    if x in ("inf", "-inf"):
+        return math.inf if x == "inf" else -math.inf
+    return x
+
+
+def resummarise(
+    rows: list[dict[str, Any]], paper: dict[str, float] | None = None
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Recompute the ratios and the summary of saved rows (``rows.json``); returns ``(rows, summary)``.
+
+    :param rows: the saved rows.
+    :param paper: the coupled laws' final position errors on ``paper`` at 50 N·m by candidate (from
+        the run's ``summary.json``); without them that check is left out.
+    """
+    fixed = []
+    for r in rows:
+        r = dict(r)
+        r["torque_limit"] = float(_from_json(r["torque_limit"]))
+        for role in ("coupled", "uncoupled"):
+            r[role] = {k: float(_from_json(v)) for k, v in r[role].items()}
+        r["ratio"] = {k: _ratio(r["coupled"][k], r["uncoupled"][k]) for k in _RATIO_KEYS + ("rms_sync_error",)}
+        fixed.append(r)
+    candidates = list(dict.fromkeys(r["candidate"] for r in fixed))
+    limits = list(dict.fromkeys(r["torque_limit"] for r in fixed))
+    return fixed, _summarise(fixed, candidates, limits, paper or {})
 
 
 if __name__ == "__main__":

@@ -104,3 +104,17 @@ def test_stacked_batch_equals_separate_runs():
         one = episode_metrics(run_episodes(cfg, make_policy(spec[0], cfg, **spec[1]), [0], max_steps=150), 0.05, 0.2)
         for k, v in one[0].items():
             assert v == m[k] or (math.isnan(v) and math.isnan(m[k])), (spec, k)
+
+
+def test_ratio_counts_a_missing_coupled_metric_as_the_worst_and_rows_resummarise(tmp_path):
+    from baselines.sync_study import _ratio, resummarise
+
+    assert _ratio(0.5, 1.0) == 0.5 and _ratio(math.nan, 1.0) == math.inf and math.isnan(_ratio(1.0, math.nan))
+    inf = math.inf
+    rows = [_row("x", "asymmetric", inf, 0.4, 0.3, 1.0)] + [_row("x", f"d{i}", inf, 0.4, 0.3, 1.0) for i in range(2)]
+    rows.append(_row("x", "d9", inf, math.nan, math.nan, 1.0))  # ended before t_s: the worst, not left out
+    fixed, summary = resummarise(json.loads(json.dumps(rows).replace("NaN", "null")))
+    s = summary[0]
+    assert s["worst_draw"]["peak_sync_error_after_startup"] == {"formation": "d9", "ratio": math.inf}
+    assert s["median_ratio"]["rms_sync_error_after_startup"] == pytest.approx(0.4)  # median of 0.4, 0.4, inf
+    assert s["meets_all"]  # one draw at the worst ratio moves the median of three only so far
