@@ -172,3 +172,24 @@ def test_least_change_synchronisation_shrinks_eps_without_raising_the_position_e
             least_change_synchronisation(c, e, **bad)
     with pytest.raises(ValueError, match="non-zero"):
         least_change_synchronisation(np.zeros_like(c), e, 0.5)
+
+
+def test_reference_shift_lowers_the_sync_error_after_the_start_up_on_asymmetric():
+    """The measured result of docs/synchronisation.md (`reference` on `asymmetric`, unlimited torque):
+    after the start-up RMS ε 0.0158 against 0.0207 m, RMS e 0.0156 against 0.0204 m."""
+    from baselines.metrics import episode_metrics
+    from baselines.rollout import run_episodes
+
+    cfg = make_config("asymmetric", torque_limit=math.inf, action_mode="physical")
+    gains = dataclasses.replace(gain_preset("default").uncoupled(), k_ref=0.1, k_ref_power=1.0)
+    coupled = episode_metrics(
+        run_episodes(cfg, make_policy("synchronous", cfg, gains=gains, steering_feedforward=True), [0])
+    )
+    alone = episode_metrics(run_episodes(cfg, make_policy("uncoupled", cfg, steering_feedforward=True), [0]))
+    c, u = coupled[0], alone[0]
+    assert c["terminated"] == 0.0
+    assert c["rms_sync_error_after_startup"] < 0.85 * u["rms_sync_error_after_startup"]
+    assert c["peak_sync_error_after_startup"] < 0.9 * u["peak_sync_error_after_startup"]
+    assert c["rms_position_error"] < u["rms_position_error"]
+    # ... and far from the study's criterion (½ and ⅓), as the docs report
+    assert c["rms_sync_error_after_startup"] > 0.5 * u["rms_sync_error_after_startup"]
