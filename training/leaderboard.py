@@ -1,7 +1,7 @@
 """The leaderboard: reference learners against the best analytic law of every task.
 
     python -m training.leaderboard --grid smoke --out runs/leaderboard_smoke      # a minute: CI
-    python -m training.leaderboard --grid acceptance --out runs/leaderboard      # takes hours
+    python -m training.leaderboard --grid measured --out runs/leaderboard        # takes hours
 
 Protocol, for every cell (task × learner) of a grid:
 
@@ -28,6 +28,7 @@ wall-clock), and the runs under ``runs/``. Nothing here reads a test episode bef
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import shutil
@@ -187,10 +188,25 @@ def _grid_full() -> list[Cell]:
     return cells
 
 
-#: named grids: ``smoke`` (CI, a minute), ``acceptance`` (the rows the benchmark's goals are judged on),
+def _grid_measured() -> list[Cell]:
+    """The grid whose numbers docs/leaderboard.md reports: the acceptance rows at 3 M robot-steps a seed
+    (what two shared cores allow in an hour), the procedural task at 3 seeds."""
+    m3 = 3_000_000
+    cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), m3, 900.0)]
+    cells += [
+        Cell(f"{s}-torque-5ms-v0", "residual", tuple(range(5)), m3, 900.0) for s in ("mismatch", "noisy", "slippery")
+    ]
+    cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1, 2), m3, 900.0)]
+    cells += [Cell("paper-torque-5ms-v0", "ippo", tuple(range(5)), m3, 900.0)]
+    return cells
+
+
+#: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about two hours
+#: on two cores), ``acceptance`` (the rows the benchmark's goals are judged on: 20 M robot-steps, 5 seeds),
 #: ``full`` (every task × every learner that fits it)
 GRIDS: dict[str, Any] = {
     "smoke": lambda: [Cell("paper-vel-50ms-v0", "ippo", (0, 1), 4096)],
+    "measured": _grid_measured,
     "acceptance": _grid_acceptance,
     "full": _grid_full,
 }
@@ -454,7 +470,10 @@ def run_leaderboard(
         for cfg in trial_configs(c, out, refs[c.task]["best_torque"]):
             trials.append(Trial(cfg))
             owner[cfg.name] = c
-    run_trials(trials, name="leaderboard", storage_path=str((out / "tune").resolve()), num_cpus=num_cpus,
+    # one Tune experiment per set of trials: the same grid resumes through Tune's restore; a grown grid is a
+    # new experiment whose already trained runs return at once (train() skips a finished run)
+    digest = hashlib.sha256("".join(t.to_json() for t in trials).encode()).hexdigest()[:10]
+    run_trials(trials, name=f"leaderboard_{digest}", storage_path=str(out / "tune"), num_cpus=num_cpus,
                address=address, resume=resume)  # fmt: skip
     learned: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for tr in trials:
