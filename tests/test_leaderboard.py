@@ -21,10 +21,9 @@ def _fake_result(rms, n=4, policy="x", task=TASK):
          "peak_sync_error": 0.2, "terminated": 0.0, "return": -10.0}
         for k in range(n)
     ]  # fmt: skip
-    from baselines.metrics import summarise
+    from baselines.metrics import METRIC_NAMES, summarise
 
-    summary = summarise([{**e, **{m: 0.0 for m in ("peak_position_error", "final_sync_error", "settling_time",
-                                                    "control_effort", "saturated_fraction")}} for e in eps])  # fmt: skip
+    summary = summarise([{**{m: 0.0 for m in METRIC_NAMES}, **e} for e in eps])
     return {"task": task, "policy": policy, "split": "test", "control_dt": 0.05, "interface": "velocity",
             "seeds": list(range(n)), "episodes": eps, "summary": summary}  # fmt: skip
 

@@ -334,6 +334,7 @@ def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str
             row = _row(tid, learner, learner, tests, best_analytic=best,
                        robot_steps=int(np.mean([r["robot_steps"] for r in runs])),
                        wall_s=float(np.mean([r["wall_s"] for r in runs])),
+                       train_robot_steps=int(np.mean([r.get("train_robot_steps", r["robot_steps"]) for r in runs])),
                        base_policy=runs[0].get("base_policy"))  # fmt: skip
             rows.append(row)
         for row in rows:
@@ -342,19 +343,24 @@ def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str
     return rows
 
 
+def _rate(r: dict[str, Any]) -> str:
+    """Training robot-steps per second of a learned row (one whole training run over its wall-clock)."""
+    return f"{r.get('train_robot_steps', r['robot_steps']) / r['wall_s']:,.0f}" if r.get("wall_s") else "–"
+
+
 def _fmt(x: float, ci: float) -> str:
     return f"{x:.4g} ± {ci:.2g}"
 
 
 def markdown_table(rows: list[dict[str, Any]]) -> str:
-    head = ("| task | policy | interface, step | robot-steps | wall [s] | seeds | RMS e [m] | × best | RMS ε [m] | "
-            "final e [m] | early end |")  # fmt: skip
-    lines = [head, "|" + "---|" * 11]
+    head = ("| task | policy | interface, step | robot-steps | wall [s] | robot-steps/s | seeds | RMS e [m] | × best | "
+            "RMS ε [m] | final e [m] | early end |")  # fmt: skip
+    lines = [head, "|" + "---|" * 12]
     for r in rows:
         mark = " (best analytic)" if r["policy"] == r.get("best_analytic") else ""
         lines.append(
             f"| `{r['task']}` | {r['policy']}{mark} | {r['interface']}, {r['control_dt'] * 1000:g} ms | "
-            f"{r['robot_steps']:,} | {r['wall_s']:.0f} | {r['n_seeds']} | "
+            f"{r['robot_steps']:,} | {r['wall_s']:.0f} | {_rate(r)} | {r['n_seeds']} | "
             f"{_fmt(r['rms_position_error'], r['rms_position_error_ci95'])} | {r['ratio_to_best_analytic']:.2f} | "
             f"{_fmt(r['rms_sync_error'], r['rms_sync_error_ci95'])} | "
             f"{_fmt(r['final_position_error'], r['final_position_error_ci95'])} | {r['terminated']:.2f} |"
@@ -484,7 +490,7 @@ def run_leaderboard(
         else:
             res = select_and_test(cfg.run_dir, c.task, max_episodes)
             summary = json.loads((cfg.run_dir / "summary.json").read_text())
-            res.update(wall_s=summary["wall_s"], run_dir=str(cfg.run_dir), seed=cfg.seed, base_policy=cfg.base_policy
+            res.update(wall_s=summary["wall_s"], train_robot_steps=summary["timesteps"], run_dir=str(cfg.run_dir), seed=cfg.seed, base_policy=cfg.base_policy
                        if cfg.mode == "residual" else None)  # fmt: skip
             cache.write_text(json.dumps(res))
         learned.setdefault((c.task, c.learner), []).append(res)
