@@ -9,28 +9,41 @@
   ``scenario``, ``torque_limit``, ``seeds`` and the mean over seeds of every metric (plus ``<metric>_ci95``);
 * ``summary.md`` — the same as a Markdown table, mean ± 95% half-width over seeds;
 * ``fig2_trajectories_<scenario>_<policy>.png`` and ``fig3_errors_<scenario>_<policy>.png`` (seed
-  of the first episode), and with ``--video`` ``episode_<scenario>_<policy>.gif``.
+  of the first episode), and with ``--video`` ``episode_<scenario>_<policy>.gif``. ``<policy>`` is the
+  policy's name, or for a model file ``<folder>_<stem>`` (``models/ppo_residual_mismatch/model.zip`` ->
+  ``ppo_residual_mismatch_model``, see :func:`figure_tag`); with ``--torque-limit`` ``_tau<τ_max>`` follows.
+
+The script runs on the core install. Figures need the ``viz`` extra (matplotlib, pillow): without
+matplotlib they are skipped with a message naming the extra (``--video`` without pillow is an error);
+the progress bar uses tqdm when it is installed and prints one line per run otherwise. Every flag is
+checked before the first episode runs (``error:`` and exit code 2).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
 import json
 import math
+import os
+import re
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.scenarios import make_config, scenario_names
 
-from . import POLICY_NAMES, load_policy
+from . import POLICY_LOADERS, POLICY_NAMES, load_policy
 from .metrics import METRIC_NAMES, episode_metrics, summarise
 from .rollout import run_episodes
 
-__all__ = ["main", "parse_seeds", "evaluate"]
+__all__ = ["main", "parse_seeds", "evaluate", "figure_tag", "check_out_dir", "check_policy_specs"]
+
+VIZ_HINT = "pip install 'sync-formation-env[viz]'"
 
 _TABLE_METRICS = (
     ("rms_position_error", "RMS e [m]"), ("peak_position_error", "peak e [m]"), ("final_position_error", "final e [m]"),
@@ -41,30 +54,130 @@ _TABLE_METRICS = (
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``"5"`` -> seeds 0..4; ``"3,7,11"`` -> those seeds; ``"10-14"`` -> 10..14."""
+    """The seeds of ``--seeds``: ``"5"`` -> 0..4; ``"3,7,11"`` -> those seeds; ``"10-14"`` -> 10..14.
+
+    :param text: a count >= 1, a comma-separated list of seeds >= 0, or a range ``lo-hi`` with ``lo <= hi``.
+    :raises ValueError: anything else, with a message that names ``--seeds`` and what is wrong.
+    """
+    form = "a count >= 1, a list '3,7,11' or a range '10-14'"
     try:
         if "," in text:
             seeds = [int(s) for s in text.split(",") if s.strip()]
-        elif "-" in text.strip("-"):
-            lo, hi = text.split("-")
-            seeds = list(range(int(lo), int(hi) + 1))
+        elif "-" in text.strip().lstrip("-"):
+            lo, hi = (int(x) for x in text.strip().split("-"))
+            if lo > hi:
+                raise ValueError(f"--seeds range {text!r} is reversed (low > high): write '{hi}-{lo}'")
+            seeds = list(range(lo, hi + 1))
         else:
             n = int(text)
             if n < 1:
-                raise ValueError
+                raise ValueError(f"--seeds count must be >= 1, got {text!r} ({form})")
             seeds = list(range(n))
-    except ValueError:
-        raise ValueError(f"--seeds must be a count >= 1, a list '3,7,11' or a range '10-14', got {text!r}") from None
+    except ValueError as exc:
+        if str(exc).startswith("--seeds"):
+            raise
+        raise ValueError(f"--seeds must be {form}, got {text!r}") from None
     if not seeds or any(s < 0 for s in seeds):
         raise ValueError(f"--seeds must name seeds >= 0, got {text!r}")
     return seeds
 
 
 def _torque(text: str) -> float:
-    v = float(text)
+    try:
+        v = float(text)
+    except ValueError:
+        raise ValueError(f"--torque-limit must be a number > 0 [N·m] or 'inf', got {text!r}") from None
     if not (v > 0):
         raise ValueError(f"--torque-limit must be > 0 N·m or 'inf', got {text!r}")
     return v
+
+
+def _scenarios(names: list[str]) -> list[str]:
+    """The scenarios of ``--scenario``: names of presets, or ``all`` alone."""
+    if "all" in names:
+        if len(names) > 1:
+            raise ValueError(f"--scenario 'all' runs every preset and cannot be combined with others, got {names}")
+        return list(scenario_names())
+    unknown = [s for s in names if s not in scenario_names()]
+    if unknown:
+        raise ValueError(f"unknown scenario(s) {unknown}; available: {', '.join(scenario_names())}, or 'all' alone")
+    return list(names)
+
+
+def figure_tag(spec: str) -> str:
+    """The file-name part that stands for policy ``spec`` in figure and video names.
+
+    :param spec: a policy name (returned as it is) or a model file path, which gives ``<folder>_<stem>``
+        with every character other than letters, digits, ``.``, ``_`` and ``-`` replaced by ``_``
+        (``runs/ppo_residual_mismatch_s0/model.zip`` -> ``ppo_residual_mismatch_s0_model``).
+    """
+    if spec in POLICY_NAMES:
+        return spec
+    path = Path(spec)
+    raw = f"{path.parent.name}_{path.stem}" if path.parent.name else path.stem
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", raw).strip("_.") or "model"
+
+
+def _unique_tags(policies: list[str]) -> list[str]:
+    tags: list[str] = []
+    for spec in policies:
+        tag, k = figure_tag(spec), 2
+        while tag in tags:
+            tag, k = f"{figure_tag(spec)}_{k}", k + 1
+        tags.append(tag)
+    return tags
+
+
+def check_policy_specs(policies: list[str]) -> None:
+    """Check every ``--policy`` before any episode runs: a known name, or an existing file with a loader.
+
+    :raises ValueError: the first spec that :func:`baselines.load_policy` would reject, and why.
+    """
+    for spec in policies:
+        if spec in POLICY_NAMES:
+            continue
+        suffix = os.path.splitext(spec)[1].lower()
+        if not suffix:
+            raise ValueError(
+                f"unknown policy {spec!r}; named policies: {', '.join(POLICY_NAMES)}, or a model file path"
+            )
+        if suffix not in POLICY_LOADERS:
+            known = ", ".join(POLICY_LOADERS) or "none registered yet"
+            raise ValueError(f"no loader for model files {suffix!r} ({spec!r}); loaders: {known}")
+        if not os.path.isfile(spec):
+            raise ValueError(f"model file {spec!r} does not exist")
+
+
+def check_out_dir(out: Path) -> None:
+    """Create the output folder ``out`` (with its parents) or say why it cannot be one.
+
+    :raises ValueError: ``out`` is an existing file, cannot be created, or is not writable.
+    """
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is an existing file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"--out {str(out)!r}: cannot create the folder ({exc.strerror or exc})") from None
+    if not os.access(out, os.W_OK):
+        raise ValueError(f"--out {str(out)!r}: the folder is not writable")
+
+
+def _progress(items: list, enabled: bool):
+    """``items`` with a tqdm bar when tqdm is installed, else one line per item on stderr (or nothing)."""
+    if not enabled:
+        return items
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return _plain_progress(items)
+    return tqdm(items, desc="evaluate", unit="run")
+
+
+def _plain_progress(items: list):
+    for k, item in enumerate(items, 1):
+        print(f"evaluate: run {k}/{len(items)}", file=sys.stderr, flush=True)
+        yield item
 
 
 def _fmt(x: float) -> str:
@@ -86,14 +199,24 @@ def evaluate(
     video: bool = False,
     progress: bool = True,
 ) -> list[dict[str, Any]]:
-    """Run every (policy, scenario, torque limit) over ``seeds``, write the outputs, return the summary rows."""
-    out.mkdir(parents=True, exist_ok=True)
-    combos = [(sc, tl, p) for sc in scenarios for tl in torque_limits for p in policies]
+    """Run every (policy, scenario, torque limit) over ``seeds``, write the outputs, return the summary rows.
+
+    :param policies: policy names or model files (:func:`baselines.load_policy`).
+    :param scenarios: preset names.
+    :param seeds: one episode per seed (the environments of one batch).
+    :param out: output folder (created).
+    :param torque_limits: ``None`` (each preset's own) or τ_max values [N·m] (``inf``: unlimited, physical units).
+    :param max_steps: optional cap on the steps per episode.
+    :param figures: write Fig. 2 and Fig. 3 per run (needs matplotlib).
+    :param video: write an animated GIF of the first seed per run (needs pillow).
+    :param progress: show progress (tqdm when installed).
+    """
+    check_out_dir(out)
+    combos = [(sc, tl, p, tag) for sc in scenarios for tl in torque_limits for p, tag in zip(policies, _unique_tags(policies), strict=True)]  # fmt: skip
     rows: list[dict[str, Any]] = []
     summary: list[dict[str, Any]] = []
-    from tqdm import tqdm
 
-    for sc, tl, pname in tqdm(combos, desc="evaluate", unit="run", disable=not progress):
+    for sc, tl, pname, ptag in _progress(combos, progress):
         over: dict[str, Any] = {}
         if tl is not None:
             over = {"torque_limit": tl} if math.isfinite(tl) else {"torque_limit": tl, "action_mode": "physical"}
@@ -115,7 +238,7 @@ def evaluate(
                 **{f"{k}_ci95": stats[k]["ci95"] for k in METRIC_NAMES},
             }  # fmt: skip
         )
-        suffix = f"{sc}_{pname}" + ("" if tl is None else f"_tau{_fmt(cfg.torque_limit)}")
+        suffix = f"{sc}_{ptag}" + ("" if tl is None else f"_tau{_fmt(cfg.torque_limit)}")
         if figures:
             from .figures import plot_errors, plot_trajectories
 
@@ -162,8 +285,9 @@ def _write(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]])
     (out / "summary.md").write_text("\n".join(lines) + "\n" + note)
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="sync-formation-evaluate", description=__doc__.split("\n\n")[0])
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0],
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--policy", nargs="+", default=["synchronous", "uncoupled"],
                    help=f"policy names or model files; names: {', '.join(POLICY_NAMES)}")  # fmt: skip
     p.add_argument(
@@ -172,25 +296,43 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", default="5", help="how many (N -> seeds 0..N-1), a list '3,7,11' or a range '10-14'")
     p.add_argument("--out", default="results/eval", help="output folder")
     p.add_argument("--torque-limit", nargs="+", default=None,
-                   help="override τ_max [N·m] (one or more; 'inf' = unlimited, physical action units)")  # fmt: skip
+                   help="override τ_max [N·m] (one or more; 'inf' = unlimited, physical action units; "
+                        "default: each scenario's own limit)")  # fmt: skip
     p.add_argument("--steps", type=int, default=None, help="cap the steps per episode (default: the whole horizon)")
     p.add_argument("--no-figures", action="store_true", help="skip Fig. 2 / Fig. 3")
     p.add_argument("--video", action="store_true", help="also write an animated GIF of the first seed's episode")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: see ``python -m baselines.evaluate --help``. Returns the exit code (2: bad flags)."""
+    p = _parser()
     args = p.parse_args(argv)
+    figures = not args.no_figures
     try:
-        scenarios = list(scenario_names()) if args.scenario == ["all"] else list(args.scenario)
-        unknown = [s for s in scenarios if s not in scenario_names()]
-        if unknown:
-            raise ValueError(f"unknown scenario(s) {unknown}; available: {', '.join(scenario_names())} or 'all'")
+        scenarios = _scenarios(list(args.scenario))
         seeds = parse_seeds(args.seeds)
         limits: list[float | None] = [None] if args.torque_limit is None else [_torque(t) for t in args.torque_limit]
         if args.steps is not None and args.steps < 1:
             raise ValueError(f"--steps must be >= 1, got {args.steps}")
-        summary = evaluate(args.policy, scenarios, seeds, Path(args.out), limits, args.steps,
-                           figures=not args.no_figures, video=args.video, progress=not args.no_progress)  # fmt: skip
+        check_policy_specs(list(args.policy))
+        if args.video and importlib.util.find_spec("PIL") is None:
+            raise ValueError(f"--video needs pillow, part of the 'viz' extra: {VIZ_HINT}")
+        check_out_dir(Path(args.out))
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        p.print_usage(sys.stderr)
+        print(f"{p.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    if figures and importlib.util.find_spec("matplotlib") is None:
+        print(f"note: figures skipped: they need matplotlib, part of the 'viz' extra ({VIZ_HINT}); "
+              "pass --no-figures to silence this", file=sys.stderr)  # fmt: skip
+        figures = False
+    try:
+        summary = evaluate(args.policy, scenarios, seeds, Path(args.out), limits, args.steps,
+                           figures=figures, video=args.video, progress=not args.no_progress)  # fmt: skip
+    except ValueError as exc:
+        print(f"{p.prog}: error: {exc}", file=sys.stderr)
         return 2
     print((Path(args.out) / "summary.md").read_text())
     print(f"wrote {len(summary)} summary rows to {args.out}")

@@ -108,3 +108,83 @@ def test_metrics_match_their_definitions():
     assert s["peak_position_error"]["ci95"] == pytest.approx(
         12.706 * np.std([0.4, 0.3], ddof=1) / math.sqrt(2)
     )  # t, 1 df
+
+
+@pytest.mark.parametrize(
+    ("args", "msg"),
+    [
+        (("--scenario", "all", "paper"), "cannot be combined"),
+        (("--seeds", "5-3"), "range '5-3' is reversed"),
+        (("--torque-limit", "abc"), "--torque-limit must be a number"),
+        (("--policy", "synchronous", "missing/model.zip"), "does not exist"),
+        (("--out", "/dev/null/x"), "cannot create the folder"),
+    ],
+)
+def test_cli_bad_flags_give_one_clear_error_line_before_any_episode(tmp_path, args, msg):
+    if "--out" not in args:
+        args = (*args, "--out", str(tmp_path / "x"))
+    proc = _run(*args, "--no-progress")
+    assert proc.returncode == 2, proc.stderr
+    assert msg in proc.stderr and "error:" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert not (tmp_path / "x").exists()  # checked before anything is written
+
+
+def test_cli_out_naming_an_existing_file_is_an_error(tmp_path):
+    target = tmp_path / "file.txt"
+    target.write_text("keep me")
+    proc = _run("--out", str(target), "--steps", "2", "--no-progress")
+    assert proc.returncode == 2 and "is an existing file, not a folder" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and target.read_text() == "keep me"
+
+
+def test_parse_seeds_names_what_is_wrong():
+    with pytest.raises(ValueError, match="reversed"):
+        parse_seeds("5-3")
+    with pytest.raises(ValueError, match="count must be >= 1"):
+        parse_seeds("0")
+    assert parse_seeds("3-3") == [3]
+
+
+def test_figures_of_a_model_file_are_named_by_its_folder_and_stem(tmp_path):
+    """A model path's slashes must not reach the figure names (they did: FileNotFoundError after the run)."""
+    from baselines import POLICY_LOADERS, register_policy_loader
+    from baselines.evaluate import evaluate, figure_tag
+    from baselines.policy import ZeroPolicy
+
+    pytest.importorskip("matplotlib")
+    model = tmp_path / "runs" / "my_run" / "model.fake"
+    model.parent.mkdir(parents=True)
+    model.write_text("")
+    register_policy_loader(".fake", lambda path, cfg: ZeroPolicy(cfg))
+    try:
+        out = tmp_path / "eval"
+        rows = evaluate([str(model), "zero"], ["paper"], [0], out, [None], max_steps=5, progress=False)
+    finally:
+        POLICY_LOADERS.pop(".fake")
+    assert [r["policy"] for r in rows] == [str(model), "zero"]
+    assert figure_tag(str(model)) == "my_run_model" and figure_tag("zero") == "zero"
+    for name in ("fig2_trajectories_paper_my_run_model.png", "fig3_errors_paper_my_run_model.png"):
+        assert (out / name).stat().st_size > 1000
+    assert (out / "summary.md").exists()
+
+
+_WITHOUT = """
+import sys
+for name in {blocked!r}:
+    sys.modules[name] = None  # import of it fails as if it were not installed
+from baselines.evaluate import main
+sys.exit(main({argv!r}))
+"""
+
+
+def test_runs_without_tqdm_and_matplotlib_and_says_which_extra_gives_figures(tmp_path):
+    out = tmp_path / "res"
+    code = _WITHOUT.format(blocked=["tqdm", "matplotlib"], argv=["--seeds", "1", "--steps", "3", "--out", str(out)])
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "sync-formation-env[viz]" in proc.stderr and "figures skipped" in proc.stderr
+    assert "evaluate: run 2/2" in proc.stderr  # the plain progress fallback
+    assert (out / "summary.md").exists() and not list(out.glob("*.png"))
+    code = _WITHOUT.format(blocked=["PIL"], argv=["--video", "--steps", "3", "--out", str(out / "v")])
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "--video needs pillow" in proc.stderr, proc.stderr
