@@ -3,7 +3,7 @@
 from .actuators import ActuatorSpec
 from .config import EnvConfig, RewardWeights
 from .disturbances import Disturbance
-from .engine import Engine, StepResult
+from .engine import TERMINATION_REASONS, Engine, StepResult
 from .env import SyncFormationEnv, parallel_env
 from .formation import (
     CircleCentre,
@@ -15,6 +15,7 @@ from .formation import (
     LineCentre,
     Sinusoid,
 )
+from .info import INFO_KEYS
 from .observation import OBS_INDEX, OBS_NAMES
 from .params import RobotParams
 from .randomization import DomainRandomization
@@ -27,5 +28,6 @@ __all__ = [
     "ActuatorSpec", "Disturbance", "DomainRandomization", "SCENARIOS", "SensingSpec",
     "CircleCentre", "Constant", "Engine", "EnvConfig", "ExponentialApproach", "FixedCentre", "FormationSpec",
     "LemniscateCentre", "LineCentre", "OBS_INDEX", "OBS_NAMES", "RewardWeights", "RobotParams", "Sinusoid",
-    "StepResult", "SyncFormationEnv", "make_config", "parallel_env", "scenario_names", "__version__",
+    "StepResult", "SyncFormationEnv", "TERMINATION_REASONS", "INFO_KEYS", "make_config", "parallel_env",
+    "scenario_names", "__version__",
 ]  # fmt: skip

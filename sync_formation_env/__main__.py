@@ -6,14 +6,19 @@ import argparse
 
 import numpy as np
 
+from ._cli import DefaultsHelpFormatter
+from .engine import TERMINATION_REASONS
 from .env import SyncFormationEnv
 from .scenarios import scenario_names
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--scenario", default="paper", choices=scenario_names())
-    p.add_argument("--seed", type=int, default=0)
+    """Command line: see ``python -m sync_formation_env --help``."""
+    p = argparse.ArgumentParser(
+        prog="python -m sync_formation_env", description=__doc__, formatter_class=DefaultsHelpFormatter
+    )
+    p.add_argument("--scenario", default="paper", choices=scenario_names(), help="scenario preset")
+    p.add_argument("--seed", type=int, default=0, help="seed of the reset and of the random actions")
     args = p.parse_args(argv)
     env = SyncFormationEnv(scenario=args.scenario)
     env.reset(seed=args.seed)
@@ -27,7 +32,7 @@ def main(argv: list[str] | None = None) -> None:
     err = max(float(np.linalg.norm(i["position_error"])) for i in info.values())
     print(
         f"scenario={args.scenario} robots={env.config.n_robots} steps={steps} t={any_info['time']:.3f}s "
-        f"team_return={ret:.2f} max_final_position_error={err:.3f}m end={any_info['termination_reason'] or 'horizon'}"
+        f"team_return={ret:.2f} max_final_position_error={err:.3f}m end={TERMINATION_REASONS[any_info['termination_reason']] or 'horizon'}"
     )
 
 

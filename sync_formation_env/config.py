@@ -168,9 +168,13 @@ class EnvConfig:
         return tuple(f.name for f in dataclasses.fields(cls))
 
     @classmethod
-    def from_kwargs(cls, base: EnvConfig | None = None, **kwargs: Any) -> EnvConfig:
-        """``base`` (default: all defaults) with ``kwargs`` replaced; unknown keywords raise ``ValueError``."""
-        names = cls.field_names()
+    def check_keywords(cls, kwargs: dict[str, Any], extra: tuple[str, ...] = ()) -> None:
+        """Raise ``ValueError`` for keywords that are neither fields nor ``extra`` (a caller's own arguments).
+
+        :param kwargs: the keywords to check.
+        :param extra: the other keywords the caller accepts; listed with the fields in the message.
+        """
+        names = extra + cls.field_names()
         unknown = [k for k in kwargs if k not in names]
         if unknown:
             hints = []
@@ -178,5 +182,10 @@ class EnvConfig:
                 close = difflib.get_close_matches(k, names, n=1)
                 hints.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
             raise ValueError(f"unknown setting(s) {', '.join(hints)}; allowed: {', '.join(names)}")
+
+    @classmethod
+    def from_kwargs(cls, base: EnvConfig | None = None, **kwargs: Any) -> EnvConfig:
+        """``base`` (default: all defaults) with ``kwargs`` replaced; unknown keywords raise ``ValueError``."""
+        cls.check_keywords(kwargs)
         base = base if base is not None else cls()
         return dataclasses.replace(base, **kwargs)

@@ -37,19 +37,13 @@ Optional Gaussian pose noise (``init_position_noise``, ``init_heading_noise``; o
 ## Episode End
 * Truncation: after ``horizon`` seconds (paper: 10 s = 2000 steps of 5 ms).
 * Termination (all robots together): a robot's ‖e_i‖ exceeds ``max_position_error`` (10 m), or the
-  state becomes non-finite. ``info[agent]["termination_reason"]`` says which
-  (``"position_error_bound"``, ``"non_finite_state"``; ``""`` otherwise).
+  state becomes non-finite. ``info[agent]["termination_reason"]`` says which: an integer code into
+  :data:`~sync_formation_env.TERMINATION_REASONS` (1 ``"position_error_bound"``, 2
+  ``"non_finite_state"``; 0 otherwise).
 
 ## Info
-``info[agent]`` holds float64 arrays in SI units: ``pose`` (x, y, θ), ``velocity`` (v, ω),
-``wheel_torque`` (τ_R, τ_L actually applied), ``position_error`` e_i, ``sync_error`` ε_i,
-``desired_position`` q_i^d, ``lagrange_multipliers`` (λ1, λ2, λ3); floats ``reward_position``,
-``reward_sync``, ``reward_effort``, ``time``; and the string ``termination_reason``. Also
-``lateral_velocity`` (skid speed [m/s], 0 unless ``friction_coefficient`` is set) and ``slipping``
-(bool, the friction limit was reached during the step). At reset only: ``robot_params``, the robot's
-actual parameters after domain randomisation (``mass``, ``inertia``, ``wheel_radius``, ``half_axle``,
-``wheel_inertia`` in SI units) and ``param_factors``, the drawn factors (``mass``, ``inertia``,
-``wheel_radius``, ``half_axle``; 1 without randomisation).
+``info[agent]`` holds numbers and float64 arrays in SI units, with the same keys at reset and at every
+step: the table is :data:`sync_formation_env.info.INFO_KEYS` (and the README's Info section).
 
 ## Arguments
 ``scenario`` (a preset name, see :mod:`sync_formation_env.scenarios`, or an ``EnvConfig``),
@@ -62,17 +56,19 @@ actual parameters after domain randomisation (``mass``, ``inertia``, ``wheel_rad
 
 from __future__ import annotations
 
-import functools
+import os
+import sys
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
+from gymnasium import logger, spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from .config import EnvConfig
-from .dynamics import THETA, V
-from .engine import TERMINATION_REASONS, Engine, StepResult
+from .dynamics import THETA
+from .engine import Engine, StepResult
+from .info import agent_infos, batched_infos, robot_param_arrays
 from .observation import OBS_DIM
 from .rendering import Renderer
 from .scenarios import make_config
@@ -97,6 +93,7 @@ class SyncFormationEnv(ParallelEnv):
     ) -> None:
         if render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
+        EnvConfig.check_keywords(settings, ("scenario", "render_mode", "render_size"))
         self.config: EnvConfig = make_config(scenario, **settings)
         self.render_mode = render_mode
         self.engine = Engine(self.config, batch_size=1)
@@ -115,6 +112,8 @@ class SyncFormationEnv(ParallelEnv):
         self._np_random: np.random.Generator | None = None
         self._np_random_seed: int | None = None
         self._figure: Any = None
+        self._warned_no_display = False
+        self._robot_params, self._param_factors = robot_param_arrays(self.engine)
         self._render_every = max(1, round(1.0 / (self.metadata["render_fps"] * self.config.control_dt)))
 
     # --- spaces --------------------------------------------------------------------------------
@@ -145,19 +144,8 @@ class SyncFormationEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         if self.render_mode == "human":
             self.render()
-        infos = self._info_dict(res)
-        p = self.engine.params
-        for a, info in infos.items():
-            i = self._agent_index[a]
-            info["robot_params"] = {
-                "mass": float(p.m[0, i]),
-                "inertia": float(p.inertia[0, i]),
-                "wheel_radius": float(p.r[0, i]),
-                "half_axle": float(p.b[0, i]),
-                "wheel_inertia": float(p.wheel_inertia[0, i]),
-            }
-            info["param_factors"] = {k: float(v[0, i]) for k, v in self.engine.param_factors.items()}
-        return self._obs_dict(res), infos
+        self._robot_params, self._param_factors = robot_param_arrays(self.engine)
+        return self._obs_dict(res), self._info_dict(res)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """Advance one control step. See the module docstring for the action contract."""
@@ -212,41 +200,21 @@ class SyncFormationEnv(ParallelEnv):
         return {a: res.obs[0, self._agent_index[a]] for a in self.agents}
 
     def _info_dict(self, res: StepResult) -> dict[str, dict[str, Any]]:
-        s = self.engine.robot_state[0]
-        reason = TERMINATION_REASONS[int(res.reason[0])]
-        t = float(res.time[0])
-        # one copy per quantity for the whole team; each agent gets its row (not shared with the engine)
-        pose, vel = s[:, : THETA + 1].copy(), s[:, V : V + 2].copy()
-        torque, lagrange = res.torque[0].copy(), res.lagrange[0].copy()
-        e, sync, qd = res.errors.e[0].copy(), res.errors.sync[0].copy(), res.targets.q[0].copy()
-        r_pos = res.reward_terms.position[0].tolist()
-        r_sync = res.reward_terms.sync[0].tolist()
-        r_eff = res.reward_terms.effort[0].tolist()
-        infos = {}
-        for a in self.agents:
-            i = self._agent_index[a]
-            infos[a] = {
-                "pose": pose[i],
-                "velocity": vel[i],
-                "wheel_torque": torque[i],
-                "position_error": e[i],
-                "sync_error": sync[i],
-                "desired_position": qd[i],
-                "lagrange_multipliers": lagrange[i],
-                "reward_position": r_pos[i],
-                "reward_sync": r_sync[i],
-                "reward_effort": r_eff[i],
-                "time": t,
-                "lateral_velocity": float(self.engine.lateral_velocity[0, i]),
-                "slipping": bool(self.engine.slipping[0, i]),
-                "termination_reason": reason,
-            }
-        return infos
+        batched = batched_infos(self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors)
+        return agent_infos(batched, self.agents, self._agent_index)
 
     # --- rendering ---------------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:
-        """``rgb_array``: an ``(H, W, 3)`` uint8 frame (headless). ``human``: draws it in a matplotlib window."""
+        """``rgb_array``: an ``(H, W, 3)`` uint8 frame (headless). ``human``: draws it in a matplotlib window.
+
+        Without a render mode, and in ``human`` mode without a display, nothing is drawn and a warning
+        says so (Gymnasium's convention).
+        """
         if self.render_mode is None:
+            logger.warn(
+                "render() called without a render mode: nothing is drawn; create the environment with "
+                "render_mode='rgb_array' (frames as arrays) or 'human' (a matplotlib window)"
+            )
             return None
         frame = self._frame()
         if self.render_mode == "rgb_array":
@@ -270,6 +238,14 @@ class SyncFormationEnv(ParallelEnv):
             import matplotlib.pyplot as plt
         except ImportError as exc:  # pragma: no cover - depends on the extra
             raise ImportError("render_mode='human' needs matplotlib: pip install 'sync-formation-env[viz]'") from exc
+        if not _can_show(plt):
+            if not self._warned_no_display:
+                logger.warn(
+                    f"render_mode='human' but matplotlib's backend {plt.get_backend()!r} cannot open a window "
+                    "(no display?): nothing is shown; use render_mode='rgb_array' to get the frames"
+                )
+                self._warned_no_display = True
+            return
         if self._figure is None:
             plt.ion()
             self._figure = plt.figure("sync_formation_v0")
@@ -288,7 +264,32 @@ class SyncFormationEnv(ParallelEnv):
             self._figure = None
 
 
-@functools.wraps(SyncFormationEnv.__init__)
-def parallel_env(**kwargs: Any) -> SyncFormationEnv:
-    """Make the parallel environment; keywords as :class:`SyncFormationEnv`."""
-    return SyncFormationEnv(**kwargs)
+def _can_show(plt: Any) -> bool:
+    """Whether matplotlib's current backend opens windows (not ``agg``, ``pdf``, ...; a display where X11 needs one)."""
+    backend = str(plt.get_backend()).lower()
+    if backend in ("agg", "pdf", "ps", "svg", "pgf", "cairo", "template") or backend.startswith(
+        "module://matplotlib_inline"
+    ):
+        return False
+    needs_x = backend.startswith(("tk", "qt", "gtk", "wx"))
+    return not (
+        needs_x
+        and sys.platform.startswith("linux")
+        and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    )
+
+
+def parallel_env(
+    scenario: str | EnvConfig = "paper", render_mode: str | None = None, render_size: int = 512, **settings: Any
+) -> SyncFormationEnv:
+    """Make the parallel environment (PettingZoo convention; the same as :class:`SyncFormationEnv`).
+
+    :param scenario: a preset name (:func:`~sync_formation_env.scenarios.scenario_names`) or an
+        :class:`~sync_formation_env.config.EnvConfig`.
+    :param render_mode: ``None``, ``"rgb_array"`` (frames as arrays, headless) or ``"human"`` (a matplotlib window).
+    :param render_size: frame side [px].
+    :param settings: any :class:`~sync_formation_env.config.EnvConfig` field as a keyword override,
+        e.g. ``torque_limit=80.0``.
+    :raises ValueError: an unknown keyword or an invalid value, naming it.
+    """
+    return SyncFormationEnv(scenario=scenario, render_mode=render_mode, render_size=render_size, **settings)

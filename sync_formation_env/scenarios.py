@@ -17,9 +17,11 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from .config import EnvConfig
 from .disturbances import Disturbance
-from .formation import CircleCentre, ExponentialApproach, FixedCentre, FormationSpec, Sinusoid
+from .formation import CircleCentre, ExponentialApproach, FixedCentre, FormationSpec, Sinusoid, default_phi
 from .randomization import DomainRandomization
 from .sensing import SensingSpec
 
@@ -132,8 +134,12 @@ def scenario_names() -> tuple[str, ...]:
 def make_config(scenario: str | EnvConfig = "paper", **overrides: Any) -> EnvConfig:
     """The preset ``scenario`` (a name or an :class:`EnvConfig`) with ``overrides`` applied.
 
-    Overriding ``n_robots`` on a preset whose angles follow from N (``phi`` given explicitly)
-    re-spaces them evenly.
+    :param scenario: a preset name (:func:`scenario_names`) or an :class:`EnvConfig` to start from.
+    :param overrides: any :class:`EnvConfig` field. Overriding ``n_robots`` alone re-spaces the robots
+        evenly (:func:`~sync_formation_env.formation.default_phi`) when the preset's angles are the even
+        spacing for its own N (``paper``, ``large``, ...); a preset with its own uneven angles
+        (``asymmetric``) would lose them, so that raises ``ValueError``: pass ``formation`` (with ``phi``) too.
+    :raises ValueError: unknown scenario or setting, an invalid value, or the case above.
     """
     if isinstance(scenario, EnvConfig):
         base = scenario
@@ -144,5 +150,13 @@ def make_config(scenario: str | EnvConfig = "paper", **overrides: Any) -> EnvCon
     if "n_robots" in overrides and "formation" not in overrides and overrides["n_robots"] != base.n_robots:
         n = overrides["n_robots"]
         if isinstance(n, int) and not isinstance(n, bool) and n >= 3:
+            phi = base.formation.phi
+            if phi is not None and not np.allclose(np.asarray(phi, dtype=float), default_phi(base.n_robots)):
+                name = scenario if isinstance(scenario, str) else "this configuration"
+                raise ValueError(
+                    f"n_robots={n} on {name!r}: its {base.n_robots} robots have their own uneven angles "
+                    f"(formation.phi = {tuple(round(float(x), 4) for x in phi)} rad), which do not extend to {n} "
+                    "robots; pass formation=FormationSpec(..., phi=<n angles>) too (or phi=None for even spacing)"
+                )
             base = dataclasses.replace(base, n_robots=n, formation=dataclasses.replace(base.formation, phi=None))
     return EnvConfig.from_kwargs(base, **overrides)

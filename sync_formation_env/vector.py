@@ -27,11 +27,10 @@ transition that ended the old episode (they are its *final info*). In addition:
   (zeros elsewhere), see :data:`EPISODE_KEYS`.
 
 ## Per-step infos
-Float64 arrays in SI units, shapes ``(B, N, k)``: ``pose`` (x, y, θ), ``velocity`` (v, ω),
-``wheel_torque``, ``position_error`` e_i, ``sync_error`` ε_i, ``desired_position``,
-``lagrange_multipliers``; ``(B, N)``: ``reward_position``, ``reward_sync``, ``reward_effort``; ``(B,)``:
-``time`` [s] and ``termination_reason`` (int codes into :data:`~sync_formation_env.engine.TERMINATION_REASONS`).
-The arrays are not copied per step: treat them as read-only.
+Every entry of :data:`~sync_formation_env.info.INFO_KEYS` (the same keys as the PettingZoo
+environment's ``info[agent]``, at reset and at every step), batched: ``(B, N, k)`` or ``(B, N)`` per
+robot, ``(B,)`` for ``time`` [s] and ``termination_reason`` (int codes into
+:data:`~sync_formation_env.TERMINATION_REASONS`). The arrays are not copied per step: treat them as read-only.
 """
 
 from __future__ import annotations
@@ -44,8 +43,9 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from .config import EnvConfig
-from .dynamics import THETA, V
+from .dynamics import THETA
 from .engine import Engine, StepResult
+from .info import batched_infos, robot_param_arrays
 from .observation import OBS_DIM
 from .rendering import Renderer
 from .scenarios import make_config
@@ -157,6 +157,7 @@ class BatchedEnv:
         if render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
         num_envs = int(num_envs)
+        EnvConfig.check_keywords(settings, ("num_envs", "scenario", "render_mode", "render_env", "render_size"))
         if isinstance(render_env, bool) or not isinstance(render_env, (int, np.integer)):
             raise ValueError(f"render_env must be an integer in [0, {num_envs - 1}], got {render_env!r}")
         if not 0 <= render_env < num_envs:
@@ -178,6 +179,7 @@ class BatchedEnv:
         self._ep_err_max = np.zeros(shape)
         self._started = False
         self._no_episode: dict[str, np.ndarray] | None = None
+        self._robot_params, self._param_factors = robot_param_arrays(self.engine)
 
     # ------------------------------------------------------------------------------------------
     def reset(self, seed: int | Sequence[int] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -194,9 +196,10 @@ class BatchedEnv:
         # the engine resets in place: keep the arrays handed out with the previous step's infos intact
         self.engine.robot_state = self.engine.robot_state.copy()
         res = self.engine.reset(self._rngs)  # type: ignore[arg-type]
+        self._robot_params, self._param_factors = robot_param_arrays(self.engine)
         self._clear_stats(slice(None))
         self._started = True
-        infos = self._step_infos(res, self.engine.robot_state)
+        infos = batched_infos(self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors)
         infos["reset_mask"] = np.ones(self.num_envs, dtype=bool)
         return res.obs, infos
 
@@ -223,11 +226,16 @@ class BatchedEnv:
             np.maximum(self._ep_err_max, err_norm, out=self._ep_err_max)
             episode = self._episode_stats(res, ids, err_norm, sync_norm)
         obs = res.obs
+        params, factors = self._robot_params, self._param_factors  # the finished episodes' (final info)
+        lateral, slipping = self.engine.lateral_velocity, self.engine.slipping
         if ids.size:
             state = state.copy()  # the reset below overwrites the finished environments' rows in place
+            lateral, slipping = lateral.copy(), slipping.copy()
             self._clear_stats(ids)
             obs = self.engine.reset([self._rngs[j] for j in ids], env_ids=ids).obs  # type: ignore[misc]
-        infos = self._step_infos(res, state)
+            self._robot_params, self._param_factors = robot_param_arrays(self.engine)
+        infos = batched_infos(self.engine, res, state, params, factors)
+        infos["lateral_velocity"], infos["slipping"] = lateral, slipping
         infos["reset_mask"] = done
         infos["final_observation"] = res.obs
         infos["episode"] = episode
@@ -266,22 +274,6 @@ class BatchedEnv:
             out[f"team_{k}"] = out[k].mean(axis=1)
         out["team_max_position_error"] = out["max_position_error"].max(axis=1)
         return out
-
-    def _step_infos(self, res: StepResult, state: np.ndarray) -> dict[str, Any]:
-        return {
-            "pose": state[..., : THETA + 1],
-            "velocity": state[..., V : V + 2],
-            "wheel_torque": res.torque,
-            "position_error": res.errors.e,
-            "sync_error": res.errors.sync,
-            "desired_position": res.targets.q,
-            "lagrange_multipliers": res.lagrange,
-            "reward_position": res.reward_terms.position,
-            "reward_sync": res.reward_terms.sync,
-            "reward_effort": res.reward_terms.effort,
-            "time": res.time,
-            "termination_reason": res.reason,
-        }
 
     # ------------------------------------------------------------------------------------------
     def state(self) -> np.ndarray:

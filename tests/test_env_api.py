@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, render_test
 
-from sync_formation_env import OBS_NAMES, parallel_env, sync_formation_v0
+from sync_formation_env import OBS_NAMES, TERMINATION_REASONS, parallel_env, sync_formation_v0
 from sync_formation_env.observation import state_names
 
 CONFIGS = [
@@ -37,7 +37,8 @@ def test_render_through_parallel_to_aec():
     frame = env.render()
     assert frame.shape == (200, 200, 3) and frame.dtype == np.uint8
     assert (frame != 255).any(axis=-1).mean() > 0.02  # something was drawn
-    assert parallel_env().render() is None
+    with pytest.warns(UserWarning, match="without a render mode"):
+        assert parallel_env().render() is None
 
 
 def _rollout(seed, steps, kwargs=None):
@@ -128,6 +129,6 @@ def test_early_termination_on_error_bound_with_reason():
         done = any(term.values()) or any(trunc.values())
         steps += 1
     assert all(term.values()) and steps < 2000
-    assert infos["robot_0"]["termination_reason"] == "position_error_bound"
+    assert TERMINATION_REASONS[infos["robot_0"]["termination_reason"]] == "position_error_bound"
     assert max(np.linalg.norm(i["position_error"]) for i in infos.values()) > 0.05
     assert env.agents == []

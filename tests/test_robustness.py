@@ -9,6 +9,7 @@ from sync_formation_env import Engine, FixedCentre, FormationSpec, make_config, 
 from sync_formation_env.actuators import ActuatorSpec
 from sync_formation_env.disturbances import Disturbance
 from sync_formation_env.formation import default_phi
+from sync_formation_env.info import PARAM_FACTOR_NAMES, ROBOT_PARAM_NAMES
 from sync_formation_env.observation import OBS_INDEX
 from sync_formation_env.randomization import DomainRandomization
 from sync_formation_env.sensing import SensingSpec
@@ -183,16 +184,19 @@ def test_randomised_parameters_are_drawn_per_robot_reported_and_reproducible():
     _, infos = env.reset(seed=7)
     nominal = env.config.robot
     for info in infos.values():
-        f, prm = info["param_factors"], info["robot_params"]
+        f = dict(zip(PARAM_FACTOR_NAMES, info["param_factors"], strict=True))
+        prm = dict(zip(ROBOT_PARAM_NAMES, info["robot_params"], strict=True))
         for name, (lo, hi) in [("mass", rnd.mass), ("inertia", rnd.inertia), ("half_axle", rnd.half_axle)]:
             assert lo <= f[name] <= hi
         assert prm["mass"] == pytest.approx(f["mass"] * (nominal.body_mass + 2 * nominal.wheel_mass))
         assert prm["wheel_radius"] == pytest.approx(f["wheel_radius"] * nominal.wheel_radius)
-    assert len({info["param_factors"]["mass"] for info in infos.values()}) == 4
+    assert len({float(info["param_factors"][0]) for info in infos.values()}) == 4
     _, again = env.reset(seed=7)
-    assert [i["robot_params"] for i in again.values()] == [i["robot_params"] for i in infos.values()]
+    assert [i["robot_params"].tolist() for i in again.values()] == [i["robot_params"].tolist() for i in infos.values()]
     _, other = env.reset(seed=8)
-    assert [i["robot_params"] for i in other.values()] != [i["robot_params"] for i in infos.values()]
+    assert [i["robot_params"].tolist() for i in other.values()] != [i["robot_params"].tolist() for i in infos.values()]
+    _, _, _, _, step_infos = env.step({a: np.zeros(2) for a in env.agents})  # reported at every step too
+    np.testing.assert_array_equal(step_infos["robot_1"]["robot_params"], other["robot_1"]["robot_params"])
     assert env.config.robot == nominal  # the nominal model a controller uses is untouched
 
 

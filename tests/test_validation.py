@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sync_formation_env import FormationSpec, RobotParams, parallel_env
+from sync_formation_env import TERMINATION_REASONS, FormationSpec, RobotParams, parallel_env
 
 
 @pytest.mark.parametrize(
@@ -95,6 +95,6 @@ def test_unlimited_torques_terminate_cleanly_when_state_blows_up():
         if any(term.values()):
             done = True
             break
-    assert done and infos["robot_0"]["termination_reason"] == "non_finite_state"
+    assert done and TERMINATION_REASONS[infos["robot_0"]["termination_reason"]] == "non_finite_state"
     obs, _ = env.reset(seed=0)
     assert all(np.isfinite(o).all() for o in obs.values())

@@ -1,0 +1,118 @@
+"""The per-robot ``info`` entries, defined once for the PettingZoo environment and :class:`BatchedEnv`.
+
+Every entry is a number or a numeric array (float64, or int / bool where said), with the **same keys
+at reset and at every step, for every agent and every preset**: tensor-based multi-agent libraries
+build their info specification from the reset info and stack every entry into a tensor.
+:data:`INFO_KEYS` is the table (name -> per-robot shape, unit, meaning); the README's Info table is
+checked against it. The PettingZoo environment gives each agent its row (``info[agent][key]``, a
+Python ``float`` / ``int`` / ``bool`` for the scalar entries); :class:`~sync_formation_env.vector.BatchedEnv`
+returns the batched arrays, ``(B, N, k)`` per robot and ``(B,)`` for the per-environment entries.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .dynamics import THETA, V
+from .engine import TERMINATION_REASONS, Engine, StepResult
+from .randomization import RANDOMIZED_FIELDS
+
+__all__ = [
+    "INFO_KEYS", "ROBOT_PARAM_NAMES", "PARAM_FACTOR_NAMES", "PER_ENV_KEYS", "TERMINATION_REASONS",
+    "batched_infos", "robot_param_arrays", "agent_infos",
+]  # fmt: skip
+
+#: the columns of ``info["robot_params"]``: the robot's actual parameters (after domain randomisation)
+ROBOT_PARAM_NAMES: tuple[str, ...] = ("mass", "inertia", "wheel_radius", "half_axle", "wheel_inertia")
+#: the columns of ``info["param_factors"]``: the factors drawn at reset (1 without randomisation)
+PARAM_FACTOR_NAMES: tuple[str, ...] = tuple(RANDOMIZED_FIELDS)
+
+#: name -> (per-robot shape, unit, meaning). ``()`` is a scalar.
+INFO_KEYS: dict[str, tuple[tuple[int, ...], str, str]] = {
+    "pose": ((3,), "m, m, rad", "x, y, θ"),
+    "velocity": ((2,), "m/s, rad/s", "v, ω"),
+    "wheel_torque": ((2,), "N·m", "τ_R, τ_L actually applied (last physics step)"),
+    "position_error": ((2,), "m", "e_i = q_i^d − q_i (world frame)"),
+    "sync_error": ((2,), "m", "ε_i = c_i e_i − c_{i+1} e_{i+1} (true, not as observed)"),
+    "desired_position": ((2,), "m", "q_i^d"),
+    "lagrange_multipliers": ((3,), "N", "λ1 lateral, λ2 / λ3 right / left traction"),
+    "reward_position": ((), "–", "−w_pos ‖e_i‖²"),
+    "reward_sync": ((), "–", "−w_sync · ½(‖ε_i‖² + ‖ε_{i−1}‖²)"),
+    "reward_effort": ((), "–", "−w_eff · ½‖τ_i / τ_ref‖²"),
+    "lateral_velocity": ((), "m/s", "skid speed (0 unless `friction_coefficient` is set)"),
+    "slipping": ((), "bool", "the friction limit was reached during the step"),
+    "robot_params": ((5,), "kg, kg·m², m, m, kg·m²", "actual m, I, r, b, I_w (`ROBOT_PARAM_NAMES`)"),
+    "param_factors": ((4,), "–", "drawn factors on mass, inertia, wheel radius, half axle (`PARAM_FACTOR_NAMES`)"),
+    "time": ((), "s", "time of the environment (per environment)"),
+    "termination_reason": ((), "int", "0 running / horizon, 1 error bound, 2 non-finite (`TERMINATION_REASONS`)"),
+}
+#: the entries that belong to the environment, not to one robot: ``(B,)`` in :class:`BatchedEnv`
+PER_ENV_KEYS = ("time", "termination_reason")
+
+
+def robot_param_arrays(engine: Engine) -> tuple[np.ndarray, np.ndarray]:
+    """Fresh read-only ``(B, N, 5)`` robot parameters and ``(B, N, 4)`` drawn factors of ``engine``.
+
+    They change only at a reset: callers build them after each reset and reuse them while stepping.
+    """
+    p = engine.params
+    params = np.stack([p.m, p.inertia, p.r, p.b, p.wheel_inertia], axis=-1)
+    factors = np.stack([engine.param_factors[k] for k in PARAM_FACTOR_NAMES], axis=-1)
+    params.flags.writeable = False
+    factors.flags.writeable = False
+    return params, factors
+
+
+def batched_infos(
+    engine: Engine, res: StepResult, state: np.ndarray, params: np.ndarray, factors: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Every :data:`INFO_KEYS` entry for all ``B`` environments (arrays of the engine, not copied).
+
+    :param engine: the engine that produced ``res`` (for the slip arrays).
+    :param res: the step's (or reset's) result.
+    :param state: the robot state ``(B, N, 5)`` the entries describe (before an auto-reset overwrote it).
+    :param params: ``(B, N, 5)`` from :func:`robot_param_arrays`; :param factors: ``(B, N, 4)`` likewise.
+    """
+    return {
+        "pose": state[..., : THETA + 1],
+        "velocity": state[..., V : V + 2],
+        "wheel_torque": res.torque,
+        "position_error": res.errors.e,
+        "sync_error": res.errors.sync,
+        "desired_position": res.targets.q,
+        "lagrange_multipliers": res.lagrange,
+        "reward_position": res.reward_terms.position,
+        "reward_sync": res.reward_terms.sync,
+        "reward_effort": res.reward_terms.effort,
+        "lateral_velocity": engine.lateral_velocity,
+        "slipping": engine.slipping,
+        "robot_params": params,
+        "param_factors": factors,
+        "time": res.time,
+        "termination_reason": res.reason,
+    }
+
+
+def agent_infos(batched: dict[str, np.ndarray], agents: list[str], index: dict[str, int]) -> dict[str, dict[str, Any]]:
+    """Split environment 0 of :func:`batched_infos` into one dict per agent (arrays copied once per key).
+
+    Array entries become the agent's row of a fresh copy; scalar entries Python numbers.
+    """
+    rows: dict[str, Any] = {}
+    for k, v in batched.items():
+        x = v[0]
+        if k in PER_ENV_KEYS:
+            rows[k] = x.item()
+        elif x.ndim == 1:
+            rows[k] = x.tolist()
+        elif k in ("robot_params", "param_factors"):
+            rows[k] = x  # read-only, rebuilt at each reset
+        else:
+            rows[k] = x.copy()
+    infos = {}
+    for a in agents:
+        i = index[a]
+        infos[a] = {k: (v if not isinstance(v, (list, np.ndarray)) else v[i]) for k, v in rows.items()}
+    return infos
