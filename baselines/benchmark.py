@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.env import SyncFormationEnv
 from sync_formation_env.scenarios import make_config
 
@@ -48,11 +49,12 @@ def time_pettingzoo_episode(scenario: str, policy: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--scenario", default="paper")
-    p.add_argument("--policy", default="synchronous")
+    p = argparse.ArgumentParser(prog="python -m baselines.benchmark", description=__doc__.split("\n\n")[0],
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
+    p.add_argument("--scenario", default="paper", help="scenario preset")
+    p.add_argument("--policy", default="synchronous", help="named policy")
     p.add_argument("--batch", type=int, default=32, help="B of the batched case")
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=3, help="runs per case (the best is kept)")
     args = p.parse_args(argv)
     if args.batch < 1 or args.repeats < 1:
         raise SystemExit("--batch and --repeats must be >= 1")

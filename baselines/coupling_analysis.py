@@ -102,8 +102,19 @@ def startup_sync_lower_bound(config: EnvConfig, horizon: float = 1.0, samples: i
     return float(bound[k, i]), int(i), float(t[k])
 
 
-def main() -> None:
-    """Print both analyses for the ``asymmetric`` preset."""
+def main(argv: list[str] | None = None) -> None:
+    """Print both analyses for the ``asymmetric`` preset (no options; ``--help`` says what it prints)."""
+    import argparse
+
+    from sync_formation_env._cli import DefaultsHelpFormatter
+
+    argparse.ArgumentParser(
+        prog="python -m baselines.coupling_analysis",
+        description="Print, for the asymmetric preset, the smallest eigenvalue of the realised ring coupling "
+        "(heading and heading_scaled pushes, 200 random headings) and the start-up lower bound of the peak "
+        "synchronisation error that any controller has at 50, 100 and 200 N·m.",
+        formatter_class=DefaultsHelpFormatter,
+    ).parse_args(argv)
     from sync_formation_env import make_config
 
     cfg = make_config("asymmetric")

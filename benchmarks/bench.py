@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.engine import Engine
 from sync_formation_env.env import SyncFormationEnv
 from sync_formation_env.scenarios import make_config
@@ -340,7 +341,8 @@ def format_table(res: Results) -> str:
 
 def main(argv: list[str] | None = None) -> Results:
     """Command line: ``python -m benchmarks.bench [--sizes 1 64 1024 8192] [--seconds 1] ...``."""
-    p = argparse.ArgumentParser(prog="python -m benchmarks.bench", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m benchmarks.bench", description=__doc__.split("\n")[0],
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
     d = BenchSettings()
     p.add_argument("--sizes", type=int, nargs="+", default=list(d.sizes), help="batch sizes B")
     p.add_argument("--seconds", type=float, default=d.seconds, help="length of one timed window [s]")

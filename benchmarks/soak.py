@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from sync_formation_env import Engine, make_config, scenario_names
+from sync_formation_env._cli import DefaultsHelpFormatter
 
 
 @dataclass
@@ -105,7 +106,8 @@ def _soak_preset(name: str, env_steps: int, args: SoakArgs, seeds: np.random.See
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m benchmarks.soak", description=__doc__.split("\n\n")[0],
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
     d = SoakArgs()
     p.add_argument("--steps", type=int, default=d.steps, help="total environment steps (all presets, all envs)")
     p.add_argument("--batch", type=int, default=d.batch, help="environments per batched engine (>= 2)")

@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sync_formation_env._cli import DefaultsHelpFormatter
+
 __all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES"]
 
 ALGOS = ("ppo", "sac")
@@ -134,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m training.train",
         description="Train PPO or SAC (stable-baselines3) on sync_formation_env with parameter sharing, "
         "as a residual on top of the synchronous controller or from scratch.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     for f in dataclasses.fields(TrainConfig):
         flag = "--" + f.name.replace("_", "-")

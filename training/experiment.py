@@ -28,6 +28,7 @@ from baselines import load_policy
 from baselines.evaluate import parse_seeds
 from baselines.metrics import episode_metrics, t_half_width
 from baselines.rollout import run_episodes
+from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.scenarios import make_config, scenario_names
 
 from .config import ALGOS, MODES
@@ -169,7 +170,7 @@ def _plot_curves(args: argparse.Namespace, out: Path, results: dict[str, Any]) -
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m training.experiment", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--out", default="runs/experiment", help="experiment folder (runs, results, figures)")
     p.add_argument("--scenarios", nargs="+", default=["mismatch", "noisy"], help="scenario presets")
     p.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES, help="residual and/or scratch")
@@ -183,10 +184,17 @@ def main(argv: list[str] | None = None) -> None:
     )
     p.add_argument("--time-budget-s", type=float, default=math.inf, help="optional wall-clock cap per run [s]")
     p.add_argument("--jobs", type=int, default=2, help="training runs in parallel (one CPU core each)")
-    p.add_argument("--eval-seeds", type=parse_seeds, default=parse_seeds("100-109"), help="held-out episode seeds")
+    p.add_argument(
+        "--eval-seeds",
+        type=parse_seeds,
+        default=parse_seeds("100-109"),
+        help="held-out episode seeds (default: 100-109)",
+    )
     p.add_argument("--skip-training", action="store_true", help="only evaluate existing models")
     p.add_argument("--train-only", action="store_true", help="only train (evaluate later)")
-    p.add_argument("train_args", nargs=argparse.REMAINDER, help="after '--': extra flags for training.train")
+    p.add_argument(
+        "train_args", nargs=argparse.REMAINDER, help="after '--': extra flags for training.train (default: none)"
+    )
     args = p.parse_args(argv)
     if args.train_args and args.train_args[0] == "--":
         args.train_args = args.train_args[1:]

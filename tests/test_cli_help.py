@@ -1,0 +1,68 @@
+"""Every command-line script's ``--help`` shows the default of every option that has one.
+
+The scripts are found, not listed: every module of the project that runs ``main`` under
+``if __name__ == "__main__"``, so a script added later is checked too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("sync_formation_env", "baselines", "training", "benchmarks")
+OPTIONAL = {"training": "stable_baselines3", "benchmarks": "tqdm"}  # extras a package's scripts import
+
+
+def _script_modules() -> list[str]:
+    found = []
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).glob("*.py")):
+            if re.search(r"^if __name__ == .__main__.:", path.read_text(), flags=re.M):
+                found.append(f"{pkg}.{path.stem}" if path.stem != "__main__" else pkg)
+    return found
+
+
+class _Captured(Exception):
+    def __init__(self, parser: argparse.ArgumentParser) -> None:
+        self.parser = parser
+
+
+def _parser_of(module: str, monkeypatch) -> argparse.ArgumentParser:
+    pkg = module.split(".")[0]
+    if pkg in OPTIONAL:
+        pytest.importorskip(OPTIONAL[pkg])
+    mod = importlib.import_module(module if "." in module else f"{module}.__main__")
+
+    def capture(self, *args, **kwargs):
+        raise _Captured(self)
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", capture)
+    with pytest.raises(_Captured) as info:
+        mod.main([])
+    return info.value.parser
+
+
+def test_every_script_is_found():
+    assert {"baselines.evaluate", "training.train", "sync_formation_env", "baselines.coupling_analysis"} <= set(
+        _script_modules()
+    )
+
+
+@pytest.mark.parametrize("module", _script_modules())
+def test_help_shows_every_default(module, monkeypatch):
+    parser = _parser_of(module, monkeypatch)
+    formatter = parser._get_formatter()
+    missing = []
+    for action in parser._actions:
+        if isinstance(action, argparse._HelpAction) or action.nargs == 0 or action.default is argparse.SUPPRESS:
+            continue  # -h and on/off flags (off unless given)
+        text = formatter._expand_help(action) if action.help else ""
+        if "default:" not in text:
+            missing.append(action.dest)
+    assert not missing, f"{module} --help shows no default for {missing}"
+    parser.format_help()  # renders without a formatting error
