@@ -95,24 +95,25 @@ def batched_infos(
     }
 
 
+_SHARED_ROWS = ("robot_params", "param_factors")  # read-only arrays rebuilt at each reset: no copy needed
+
+
 def agent_infos(batched: dict[str, np.ndarray], agents: list[str], index: dict[str, int]) -> dict[str, dict[str, Any]]:
     """Split environment 0 of :func:`batched_infos` into one dict per agent (arrays copied once per key).
 
     Array entries become the agent's row of a fresh copy; scalar entries Python numbers.
     """
-    rows: dict[str, Any] = {}
+    rows: list[tuple[str, list]] = []
     for k, v in batched.items():
-        x = v[0]
         if k in PER_ENV_KEYS:
-            rows[k] = x.item()
-        elif x.ndim == 1:
-            rows[k] = x.tolist()
-        elif k in ("robot_params", "param_factors"):
-            rows[k] = x  # read-only, rebuilt at each reset
-        else:
-            rows[k] = x.copy()
-    infos = {}
+            continue
+        x = v[0]
+        rows.append((k, x.tolist() if x.ndim == 1 else list(x if k in _SHARED_ROWS else x.copy())))  # rows in C
+    per_env = {k: batched[k][0].item() for k in PER_ENV_KEYS}
+    out = {}
     for a in agents:
         i = index[a]
-        infos[a] = {k: (v if not isinstance(v, (list, np.ndarray)) else v[i]) for k, v in rows.items()}
-    return infos
+        info = {k: r[i] for k, r in rows}
+        info.update(per_env)
+        out[a] = info
+    return out
