@@ -4,6 +4,7 @@ Invariants: nothing non-finite leaves the engine, a run is a function of its see
 friction limit a robot never moves sideways.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -63,6 +64,9 @@ def configs(draw, slip=None):
     use_slip = draw(st.booleans()) if slip is None else slip
     kw["friction_coefficient"] = draw(st.floats(0.01, 2.0)) if use_slip else None  # also overrides a preset's
     scenario = draw(st.sampled_from(scenario_names()))
+    base = make_config(scenario).formation
+    if n != make_config(scenario).n_robots and base.phi is not None:
+        kw["formation"] = dataclasses.replace(base, phi=None)  # even spacing for the drawn N, asked for explicitly
     return make_config(scenario, **kw)
 
 
