@@ -51,8 +51,10 @@ class Command:
 
     @property
     def id(self) -> str:
-        head = " ".join(self.text.split())[:70] if self.lang == "bash" else "python block"
-        return f"README.md:{self.line} {head}"
+        if self.lang != "bash":
+            return f"README.md:{self.line} python block"
+        flat = " ".join(self.text.split())
+        return f"README.md:{self.line} " + (flat if len(flat) <= 90 else f"{flat[:55]} ... {flat[-30:]}")
 
 
 def _blocks(text: str) -> list[tuple[int, str, list[str]]]:
@@ -206,6 +208,35 @@ def _run(args: list[str] | str, cwd: Path, lang: str = "bash") -> subprocess.Com
 COMMANDS = readme_commands()
 
 
+def _plan(cmd: Command) -> tuple[str, list[str]] | str:
+    """What to run for ``cmd``: ``(shell text, argv)``, or the reason it is skipped."""
+    argv = _segments(cmd.text)[0]
+    mod = _module(argv)
+    if (argv[0] in ("pip", "pip3") and argv[1:2] == ["install"]) or mod == "pip":
+        return f"'{shlex.join(argv)}' installs packages (CI installs the project from a clean clone)"
+    if mod == "pytest":
+        return f"'{shlex.join(argv)}' is this test suite"
+    if cmd.slow is None:
+        return cmd.text, argv
+    if mod != "training.train":
+        return f"marked '# slow' in the README: {cmd.slow}"
+    argv = argv + list(SMOKE_FLAGS)
+    return shlex.join(argv), argv
+
+
+_DONE: set[Command] = set()
+
+
+def _execute(cmd: Command, text: str, argv: list[str], cwd: Path) -> None:
+    proc = _run(text, cwd)
+    assert proc.returncode == 0, f"README.md:{cmd.line}: {text}\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
+    if "--help" in argv:
+        assert proc.stdout.startswith("usage:"), proc.stdout[:200]
+    for f in _expected_files(argv, cwd):
+        assert f.is_file() and f.stat().st_size > 0, f"README.md:{cmd.line}: {text} did not write {f}"
+    _DONE.add(cmd)
+
+
 @pytest.mark.parametrize("cmd", COMMANDS, ids=[c.id for c in COMMANDS])
 def test_readme_command(cmd: Command, tmp_path_factory: pytest.TempPathFactory) -> None:
     cwd = _folder(cmd.block, tmp_path_factory)
@@ -215,24 +246,15 @@ def test_readme_command(cmd: Command, tmp_path_factory: pytest.TempPathFactory) 
         proc = _run(cmd.text, cwd, "python")
         assert proc.returncode == 0, f"README.md:{cmd.line}\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
         return
-    argv = _segments(cmd.text)[0]
-    mod = _module(argv)
-    if (argv[0] in ("pip", "pip3") and argv[1:2] == ["install"]) or mod == "pip":
-        pytest.skip(f"'{shlex.join(argv)}' installs packages (CI installs the project from a clean clone)")
-    if mod == "pytest":
-        pytest.skip(f"'{shlex.join(argv)}' is this test suite")
-    text = cmd.text
-    if cmd.slow is not None:
-        if mod != "training.train":
-            pytest.skip(f"marked '# slow' in the README: {cmd.slow}")
-        argv = argv + list(SMOKE_FLAGS)
-        text = shlex.join(argv)
-    proc = _run(text, cwd)
-    assert proc.returncode == 0, f"README.md:{cmd.line}: {text}\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
-    if "--help" in argv:
-        assert proc.stdout.startswith("usage:"), proc.stdout[:200]
-    for f in _expected_files(argv, cwd):
-        assert f.is_file() and f.stat().st_size > 0, f"README.md:{cmd.line}: {text} did not write {f}"
+    plan = _plan(cmd)
+    if isinstance(plan, str):
+        pytest.skip(plan)
+    for earlier in COMMANDS:  # a command may use what the ones before it in its block wrote (run alone: -k)
+        if earlier.block == cmd.block and earlier.line < cmd.line and earlier not in _DONE:
+            prev = _plan(earlier)
+            if not isinstance(prev, str):
+                _execute(earlier, *prev, cwd)
+    _execute(cmd, *plan, cwd)
 
 
 def test_the_readme_has_commands_and_marks_the_slow_ones():
