@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sync_formation_env import FormationSpec, RobotParams, parallel_env
+from sync_formation_env import TERMINATION_REASONS, FormationSpec, RobotParams, parallel_env
 
 
 @pytest.mark.parametrize(
@@ -97,6 +97,6 @@ def test_unlimited_torques_terminate_cleanly_when_state_blows_up():
             break
     # the float64 state is still finite (speeds ~1e303): what overflowed is the float32 observation
     assert done and np.isfinite(env.engine.robot_state).all()
-    assert infos["robot_0"]["termination_reason"] == "observation_overflow"
+    assert TERMINATION_REASONS[infos["robot_0"]["termination_reason"]] == "observation_overflow"
     obs, _ = env.reset(seed=0)
     assert all(np.isfinite(o).all() for o in obs.values())

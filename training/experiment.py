@@ -39,6 +39,7 @@ from baselines import load_policy
 from baselines.evaluate import parse_seeds
 from baselines.metrics import episode_metrics, t_half_width
 from baselines.rollout import run_episodes
+from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.scenarios import make_config, scenario_names
 from sync_formation_env.seeds import TEST_SEEDS, VALIDATION_SEEDS, check_disjoint_from_training
 
@@ -276,7 +277,7 @@ def _plot_curves(args: argparse.Namespace, out: Path, results: dict[str, Any]) -
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m training.experiment", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--out", default="runs/experiment", help="experiment folder (runs, results, figures)")
     p.add_argument("--scenarios", nargs="+", default=["mismatch", "noisy"], help="scenario presets")
     p.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES, help="residual and/or scratch")
@@ -318,7 +319,9 @@ def main(argv: list[str] | None = None) -> None:
                    help="after validation, evaluate the chosen models once on the test seeds (results.md)")  # fmt: skip
     p.add_argument("--skip-training", action="store_true", help="only evaluate existing models")
     p.add_argument("--train-only", action="store_true", help="only train (evaluate later)")
-    p.add_argument("train_args", nargs=argparse.REMAINDER, help="after '--': extra flags for training.train")
+    p.add_argument(
+        "train_args", nargs=argparse.REMAINDER, help="after '--': extra flags for training.train (default: none)"
+    )
     args = p.parse_args(argv)
     if args.train_args and args.train_args[0] == "--":
         args.train_args = args.train_args[1:]
