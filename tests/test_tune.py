@@ -216,7 +216,9 @@ def test_cli_errors_are_argparse_errors(tmp_path):
     for args, match in ((["sweep", "--out", str(tmp_path)], "needs --space"),
                         (["grid", "--out", str(tmp_path), "--space", "{}"], "belongs to the sweep"),
                         (["sweep", "--out", str(tmp_path), "--seeds", "0", "1", "--space", '{"gamma": 0.9}'],
-                         "one base trial")):  # fmt: skip
+                         "one base trial"),
+                        (["grid", "--out", str(tmp_path), "--scenarios", "papr"], "unknown scenario"),
+                        (["sweep", "--out", str(tmp_path), "--space", '{"gama": 0.9}'], "not a tunable")):  # fmt: skip
         res = subprocess.run([sys.executable, "-m", "training.tune_runner", *args], cwd=ROOT, capture_output=True,
                              text=True, timeout=120)  # fmt: skip
         assert res.returncode == 2 and match in res.stderr, res.stderr[-2000:]
@@ -234,3 +236,15 @@ def test_experiment_trains_through_tune_and_a_grown_grid_trains_only_the_new_run
     experiment(["--seeds", "0", "1", *base])
     assert len(_attempts(s0)) == 1 and len(_attempts(s1)) == 1 and (s1 / "model.zip").is_file()
     assert len(list((out / "tune").iterdir())) == 2  # one Tune experiment per grid
+
+
+def test_a_failing_trial_is_reported_with_its_cause(tmp_path, ray_address):
+    run = tmp_path / "runs" / "clash"
+    run.mkdir(parents=True)  # a finished run of another configuration under the same name: train() refuses it
+    (run / "model.zip").write_bytes(b"")
+    (run / "config.json").write_text(
+        TrainConfig(name="clash", out_dir=str(tmp_path / "runs"), **TINY, seed=5).to_json()
+    )
+    cfg = TrainConfig(name="clash", out_dir=str(tmp_path / "runs"), **TINY)
+    with pytest.raises(RuntimeError, match="different configuration"):
+        run_trials([Trial(cfg)], name="fail", storage_path=tmp_path / "state", verbose=0)

@@ -513,6 +513,17 @@ def main(argv: list[str] | None = None) -> None:
     cut = argv.index("--") if "--" in argv else len(argv)
     args = p.parse_args(argv[:cut])
     args.train_args = argv[cut + 1 :]
+    from sync_formation_env.scenarios import scenario_names
+
+    unknown = [s for s in args.scenarios if s not in scenario_names()]
+    if unknown:
+        p.error(f"unknown scenario(s) {unknown}; available: {', '.join(scenario_names())}")
+    if args.command == "grid" and args.space is not None:
+        p.error("--space belongs to the sweep command")
+    if args.command == "sweep" and args.space is None:
+        p.error("sweep needs --space (a JSON object or file)")
+    if args.command == "sweep" and len(args.scenarios) * len(args.modes) * len(args.seeds) != 1:
+        p.error("sweep samples around one base trial: give one scenario, one mode and one seed")
     try:
         require_ray()
     except ImportError as exc:
@@ -525,20 +536,16 @@ def main(argv: list[str] | None = None) -> None:
         common = dict(name=name, storage_path=args.out, num_cpus=args.num_cpus, address=args.address,
                       cpus_per_trial=args.cpus_per_trial, resume=not args.no_resume)  # fmt: skip
         if args.command == "grid":
-            if args.space is not None:
-                p.error("--space belongs to the sweep command")
             rows = run_trials(trials, **common)
             extra: list[str] = ["task", "learner", "seed"]
         else:
-            if args.space is None:
-                p.error("sweep needs --space (a JSON object or file)")
-            if len(trials) != 1:
-                p.error("sweep samples around one base trial: give one scenario, one mode and one seed")
             space = parse_space(args.space)
             rows = run_sweep(trials[0], space, num_samples=args.num_samples, scheduler=args.scheduler, **common)
             extra = sorted(space)
     except ValueError as exc:
         p.error(str(exc))
+    except RuntimeError as exc:  # a trial failed: Tune has printed its traceback and kept its log
+        sys.exit(f"{p.prog}: {exc}")
     table = format_table(rows, extra)
     out = Path(args.out)
     (out / f"{name}_results.json").write_text(json.dumps(rows, indent=2))
