@@ -35,6 +35,7 @@ TINY = dict(scenario="mismatch", total_timesteps=256, num_envs=1, n_steps=16, ba
 TINY_FLAGS = ["--total-timesteps", "256", "--num-envs", "1", "--n-steps", "16", "--batch-size", "32", "--n-epochs", "1",
               "--log-every", "64", "--checkpoint-every", "0", "--progress", "false"]  # fmt: skip
 EVAL = EvalSpec(seeds=(100, 101), horizon=0.5)
+SPACE = '{"learning_rate": {"loguniform": [1e-5, 1e-3]}, "n_epochs": {"choice": [1, 2]}}'
 
 
 @pytest.fixture(scope="module")
@@ -145,7 +146,7 @@ def test_a_killed_grid_resumes_and_runs_each_trial_once(tmp_path, ray_address):
 
 
 def test_sweep_with_asha_reports_validation_error_and_samples_the_space(tmp_path, ray_address):
-    space = parse_space('{"learning_rate": {"loguniform": [1e-5, 1e-3]}, "n_epochs": {"choice": [1, 2]}}')
+    space = parse_space(SPACE)
     base = Trial(TrainConfig(name="sw", out_dir=str(tmp_path), **TINY), EvalSpec(seeds=(100,), horizon=0.2, every=64))
     rows = run_sweep(base, space, num_samples=2, scheduler="asha", reduction_factor=2, name="sweep",
                      storage_path=tmp_path / "state", verbose=0)  # fmt: skip
@@ -160,6 +161,14 @@ def test_sweep_with_asha_reports_validation_error_and_samples_the_space(tmp_path
         assert r["name"].startswith("sw_") and (run / "config.json").is_file()
         cfg = TrainConfig.from_json((run / "config.json").read_text())
         assert cfg.learning_rate == r["learning_rate"] and cfg.n_epochs == r["n_epochs"]
+    attempts = {r["name"]: _attempts(tmp_path / r["name"]) for r in rows}
+    again = run_sweep(base, parse_space(SPACE), num_samples=2, scheduler="asha", reduction_factor=2, name="sweep",
+                      storage_path=tmp_path / "state", verbose=0)  # fmt: skip
+    assert again == rows  # restored: the same sampled trials and results, nothing trained again
+    assert {r["name"]: _attempts(tmp_path / r["name"]) for r in rows} == attempts
+    with pytest.raises(ValueError, match="other trials"):
+        run_sweep(base, parse_space(SPACE.replace("1e-3", "1e-2")), num_samples=2, name="sweep",
+                  storage_path=tmp_path / "state", verbose=0)  # fmt: skip
 
 
 @pytest.mark.parametrize(

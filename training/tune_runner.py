@@ -386,6 +386,17 @@ def parse_space(spec: str | dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _describe(value: Any) -> Any:
+    """A JSON-able description of a search-space entry (a Tune domain's repr holds a memory address)."""
+    if hasattr(value, "sampler") and hasattr(value, "sample"):
+        d: dict[str, Any] = {"domain": type(value).__name__, "sampler": type(value.sampler).__name__}
+        for attr in ("lower", "upper", "categories"):
+            if hasattr(value, attr):
+                d[attr] = getattr(value, attr)
+        return json.loads(json.dumps(d, default=repr))
+    return json.loads(json.dumps(value, default=repr))
+
+
 def run_sweep(
     base: Trial,
     space: dict[str, Any],
@@ -437,7 +448,8 @@ def run_sweep(
 
         sched = ASHAScheduler(time_attr="robot_steps", max_t=base.config.total_timesteps,
                               grace_period=grace_period or every, reduction_factor=reduction_factor)  # fmt: skip
-    key = {"base": json.loads(base.to_json()), "space": repr(sorted(space.items())), "num_samples": num_samples,
+    key = {"base": json.loads(base.to_json()), "space": {k: _describe(v) for k, v in sorted(space.items())},
+           "num_samples": num_samples,
            "scheduler": scheduler}  # fmt: skip
     param_space = {"trial": base.to_json(), "hparams": space, "cwd": os.getcwd()}
     return _tune_run(param_space, name=name, storage_path=storage_path, num_cpus=num_cpus, address=address,
