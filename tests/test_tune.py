@@ -200,7 +200,7 @@ def test_runner_refuses_bad_grids(tmp_path):
     cfg = TrainConfig(name="x", out_dir=str(tmp_path), **TINY)
     with pytest.raises(ValueError, match="non-empty"):
         run_trials([])
-    with pytest.raises(ValueError, match="distinct run folders"):
+    with pytest.raises(ValueError, match="distinct run names"):
         run_trials([Trial(cfg), Trial(cfg)])
     with pytest.raises(ValueError, match="needs base.evaluation"):
         run_sweep(Trial(cfg), {"gamma": 0.9})

@@ -200,17 +200,22 @@ def _make_report_callback(trial: Trial, tune: Any) -> Any:
     return _Report()
 
 
-def _trial_fn(config: dict[str, Any]) -> None:
-    """The Tune trainable: one trial in a Tune worker (runs in the driver's working directory)."""
+def _trial_fn(config: dict[str, Any], trials: dict[str, str], cwd: str) -> None:
+    """The Tune trainable: one trial in a Tune worker (runs in the driver's working directory).
+
+    :param config: Tune's sample: ``run`` (the run name, a key of ``trials``) and, in sweeps, ``hparams``.
+    :param trials: run name -> :meth:`Trial.to_json` (passed through the object store, not the config,
+        so that Tune's tables show run names).
+    :param cwd: the driver's working directory (relative run folders are relative to it).
+    """
     tune = require_ray()
     from .train import train
 
-    cwd = config["cwd"]
     if not os.path.isdir(cwd):
         raise RuntimeError(f"the experiment's working directory {cwd} does not exist on this node; on a cluster "
                            "run from a folder that every node sees at the same path")  # fmt: skip
     os.chdir(cwd)
-    trial = Trial.from_json(config["trial"])
+    trial = Trial.from_json(trials[config["run"]])
     if config.get("hparams"):
         hparams = {k: v.item() if hasattr(v, "item") else v for k, v in config["hparams"].items()}  # numpy -> python
         name = f"{trial.config.name}_{tune.get_context().get_trial_id()}"
@@ -248,7 +253,7 @@ def _init_ray(num_cpus: int | None, address: str | None) -> bool:
     return True
 
 
-def _tune_run(param_space: dict[str, Any], *, name: str, storage_path: str | os.PathLike, num_cpus: int | None,
+def _tune_run(param_space: dict[str, Any], trials: dict[str, str], *, name: str, storage_path: str | os.PathLike, num_cpus: int | None,
               address: str | None, cpus_per_trial: float, resume: bool, num_samples: int = 1,
               scheduler: Any = None, metric: str | None = None, mode: str | None = None,
               trials_key: Any = None, verbose: int = 1) -> list[dict[str, Any]]:  # fmt: skip
@@ -262,15 +267,20 @@ def _tune_run(param_space: dict[str, Any], *, name: str, storage_path: str | os.
     storage = Path(storage_path).resolve()
     exp_dir = storage / name
     key_file = exp_dir / TRIALS_FILE
+    cwd = os.getcwd()
+    trials_key = {"trials": trials_key, "cwd": cwd}
     restoring = resume and tune.Tuner.can_restore(str(exp_dir))
     if restoring and key_file.is_file() and json.loads(key_file.read_text()) != trials_key:
-        raise ValueError(f"{exp_dir} holds an experiment with other trials; resume it with the same trials, "
-                         "remove that folder, or choose another experiment name (--name)")  # fmt: skip
+        raise ValueError(f"{exp_dir} holds an experiment with other trials (or started in another working "
+                         "directory); resume it with the same trials from the same folder, remove that folder, "
+                         "or choose another experiment name (--name)")  # fmt: skip
     if not resume and exp_dir.exists() and any(exp_dir.iterdir()):
         raise ValueError(f"{exp_dir} exists and resume is off: remove it or choose another experiment name")
     started = _init_ray(num_cpus, address)
     try:
-        trainable = tune.with_resources(_trial_fn, {"cpu": cpus_per_trial})
+        trainable = tune.with_resources(
+            tune.with_parameters(_trial_fn, trials=trials, cwd=cwd), {"cpu": cpus_per_trial}
+        )
         if restoring:
             print(f"resuming the experiment in {exp_dir} (finished trials are not run again)")
             tuner = tune.Tuner.restore(str(exp_dir), trainable, resume_unfinished=True, restart_errored=True)
@@ -299,8 +309,8 @@ def _tune_run(param_space: dict[str, Any], *, name: str, storage_path: str | os.
 
 
 def _trial_name(trial: Any) -> str:
-    cfg = json.loads(trial.config["trial"])["config"]
-    return cfg["name"] if not trial.config.get("hparams") else f"{cfg['name']}_{trial.trial_id}"
+    run = trial.config["run"]
+    return run if not trial.config.get("hparams") else f"{run}_{trial.trial_id}"
 
 
 def run_trials(
@@ -331,14 +341,14 @@ def run_trials(
     trials = list(trials)
     if not trials or not all(isinstance(t, Trial) for t in trials):
         raise ValueError("trials must be a non-empty list of Trial")
-    names = [t.config.run_dir for t in trials]
-    dup = sorted({str(n) for n in names if names.count(n) > 1})
+    names = [t.config.name for t in trials]
+    dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise ValueError(f"trials must have distinct run folders; repeated: {dup}")
+        raise ValueError(f"trials must have distinct run names (Tune names its trials after them); repeated: {dup}")
     tune = require_ray()
     key = [json.loads(t.to_json()) for t in trials]
-    space = {"trial": tune.grid_search([t.to_json() for t in trials]), "cwd": os.getcwd()}
-    return _tune_run(space, name=name, storage_path=storage_path, num_cpus=num_cpus, address=address,
+    space = {"run": tune.grid_search(names)}
+    return _tune_run(space, {t.config.name: t.to_json() for t in trials}, name=name, storage_path=storage_path, num_cpus=num_cpus, address=address,
                      cpus_per_trial=cpus_per_trial, resume=resume, trials_key=key, verbose=verbose)  # fmt: skip
 
 
@@ -451,8 +461,8 @@ def run_sweep(
     key = {"base": json.loads(base.to_json()), "space": {k: _describe(v) for k, v in sorted(space.items())},
            "num_samples": num_samples,
            "scheduler": scheduler}  # fmt: skip
-    param_space = {"trial": base.to_json(), "hparams": space, "cwd": os.getcwd()}
-    return _tune_run(param_space, name=name, storage_path=storage_path, num_cpus=num_cpus, address=address,
+    param_space = {"run": base.config.name, "hparams": space}
+    return _tune_run(param_space, {base.config.name: base.to_json()}, name=name, storage_path=storage_path, num_cpus=num_cpus, address=address,
                      cpus_per_trial=cpus_per_trial, resume=resume, num_samples=num_samples, scheduler=sched,
                      metric="rms_position_error", mode="min", trials_key=key, verbose=verbose)  # fmt: skip
 
