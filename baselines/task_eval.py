@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.tasks import Task, make_task, task_ids
 
 from . import POLICY_NAMES, VELOCITY_POLICY_NAMES, load_policy
@@ -76,7 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m baselines.task_eval",
         description="Evaluate policies on a task of the suite, on its validation or test episodes.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     p.add_argument("--task", required=True, help=f"task id: {', '.join(task_ids())}")
     p.add_argument("--policy", nargs="+", default=["zero", "uncoupled", "synchronous"], help="names or model files")

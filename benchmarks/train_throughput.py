@@ -19,6 +19,8 @@ import tempfile
 import time
 from typing import Any
 
+from sync_formation_env._cli import DefaultsHelpFormatter
+
 __all__ = ["measure", "main"]
 
 
@@ -79,7 +81,7 @@ def measure(task: str, num_envs: int, steps: int, n_steps: int, batch_size: int)
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m benchmarks.train_throughput", description=__doc__.split("\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)  # fmt: skip
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--task", default="paper-vel-50ms-v0", help="task id")
     p.add_argument("--num-envs", type=int, nargs="+", default=[32, 128], help="environments per VecEnv")
     p.add_argument("--steps", type=int, default=400_000, help="robot-steps per configuration")

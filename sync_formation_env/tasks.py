@@ -375,5 +375,19 @@ def task_table() -> str:
     return "\n".join(rows)
 
 
-if __name__ == "__main__":
+def main(argv: list[str] | None = None) -> None:
+    """Print the task table (``python -m sync_formation_env.tasks``)."""
+    import argparse
+
+    from ._cli import DefaultsHelpFormatter
+
+    argparse.ArgumentParser(
+        prog="python -m sync_formation_env.tasks",
+        description="Print the Markdown table of the registered tasks (every version), as docs/tasks.md shows it.",
+        formatter_class=DefaultsHelpFormatter,
+    ).parse_args(argv)
     print(task_table())
+
+
+if __name__ == "__main__":
+    main()

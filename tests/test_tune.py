@@ -35,6 +35,7 @@ TINY = dict(scenario="mismatch", total_timesteps=256, num_envs=1, n_steps=16, ba
 TINY_FLAGS = ["--total-timesteps", "256", "--num-envs", "1", "--n-steps", "16", "--batch-size", "32", "--n-epochs", "1",
               "--log-every", "64", "--checkpoint-every", "0", "--progress", "false"]  # fmt: skip
 EVAL = EvalSpec(seeds=(100, 101), horizon=0.5)
+SPACE = '{"learning_rate": {"loguniform": [1e-5, 1e-3]}, "n_epochs": {"choice": [1, 2]}}'
 
 
 @pytest.fixture(scope="module")
@@ -145,7 +146,7 @@ def test_a_killed_grid_resumes_and_runs_each_trial_once(tmp_path, ray_address):
 
 
 def test_sweep_with_asha_reports_validation_error_and_samples_the_space(tmp_path, ray_address):
-    space = parse_space('{"learning_rate": {"loguniform": [1e-5, 1e-3]}, "n_epochs": {"choice": [1, 2]}}')
+    space = parse_space(SPACE)
     base = Trial(TrainConfig(name="sw", out_dir=str(tmp_path), **TINY), EvalSpec(seeds=(100,), horizon=0.2, every=64))
     rows = run_sweep(base, space, num_samples=2, scheduler="asha", reduction_factor=2, name="sweep",
                      storage_path=tmp_path / "state", verbose=0)  # fmt: skip
@@ -160,6 +161,14 @@ def test_sweep_with_asha_reports_validation_error_and_samples_the_space(tmp_path
         assert r["name"].startswith("sw_") and (run / "config.json").is_file()
         cfg = TrainConfig.from_json((run / "config.json").read_text())
         assert cfg.learning_rate == r["learning_rate"] and cfg.n_epochs == r["n_epochs"]
+    attempts = {r["name"]: _attempts(tmp_path / r["name"]) for r in rows}
+    again = run_sweep(base, parse_space(SPACE), num_samples=2, scheduler="asha", reduction_factor=2, name="sweep",
+                      storage_path=tmp_path / "state", verbose=0)  # fmt: skip
+    assert again == rows  # restored: the same sampled trials and results, nothing trained again
+    assert {r["name"]: _attempts(tmp_path / r["name"]) for r in rows} == attempts
+    with pytest.raises(ValueError, match="other trials"):
+        run_sweep(base, parse_space(SPACE.replace("1e-3", "1e-2")), num_samples=2, name="sweep",
+                  storage_path=tmp_path / "state", verbose=0)  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -191,7 +200,7 @@ def test_runner_refuses_bad_grids(tmp_path):
     cfg = TrainConfig(name="x", out_dir=str(tmp_path), **TINY)
     with pytest.raises(ValueError, match="non-empty"):
         run_trials([])
-    with pytest.raises(ValueError, match="distinct run folders"):
+    with pytest.raises(ValueError, match="distinct run names"):
         run_trials([Trial(cfg), Trial(cfg)])
     with pytest.raises(ValueError, match="needs base.evaluation"):
         run_sweep(Trial(cfg), {"gamma": 0.9})
@@ -216,7 +225,9 @@ def test_cli_errors_are_argparse_errors(tmp_path):
     for args, match in ((["sweep", "--out", str(tmp_path)], "needs --space"),
                         (["grid", "--out", str(tmp_path), "--space", "{}"], "belongs to the sweep"),
                         (["sweep", "--out", str(tmp_path), "--seeds", "0", "1", "--space", '{"gamma": 0.9}'],
-                         "one base trial")):  # fmt: skip
+                         "one base trial"),
+                        (["grid", "--out", str(tmp_path), "--scenarios", "papr"], "unknown scenario"),
+                        (["sweep", "--out", str(tmp_path), "--space", '{"gama": 0.9}'], "not a tunable")):  # fmt: skip
         res = subprocess.run([sys.executable, "-m", "training.tune_runner", *args], cwd=ROOT, capture_output=True,
                              text=True, timeout=120)  # fmt: skip
         assert res.returncode == 2 and match in res.stderr, res.stderr[-2000:]
@@ -234,3 +245,15 @@ def test_experiment_trains_through_tune_and_a_grown_grid_trains_only_the_new_run
     experiment(["--seeds", "0", "1", *base])
     assert len(_attempts(s0)) == 1 and len(_attempts(s1)) == 1 and (s1 / "model.zip").is_file()
     assert len(list((out / "tune").iterdir())) == 2  # one Tune experiment per grid
+
+
+def test_a_failing_trial_is_reported_with_its_cause(tmp_path, ray_address):
+    run = tmp_path / "runs" / "clash"
+    run.mkdir(parents=True)  # a finished run of another configuration under the same name: train() refuses it
+    (run / "model.zip").write_bytes(b"")
+    (run / "config.json").write_text(
+        TrainConfig(name="clash", out_dir=str(tmp_path / "runs"), **TINY, seed=5).to_json()
+    )
+    cfg = TrainConfig(name="clash", out_dir=str(tmp_path / "runs"), **TINY)
+    with pytest.raises(RuntimeError, match="different configuration"):
+        run_trials([Trial(cfg)], name="fail", storage_path=tmp_path / "state", verbose=0)

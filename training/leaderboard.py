@@ -44,6 +44,7 @@ import numpy as np
 from baselines import VELOCITY_POLICY_NAMES
 from baselines.metrics import t_half_width
 from baselines.task_eval import evaluate_on_task
+from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.tasks import make_task, task_ids
 
 from .config import TrainConfig
@@ -189,15 +190,14 @@ def _grid_full() -> list[Cell]:
 
 
 def _grid_measured() -> list[Cell]:
-    """The grid whose numbers docs/leaderboard.md reports: the acceptance rows at 3 M robot-steps a seed
-    (what two shared cores allow in an hour), the procedural task at 3 seeds."""
-    m3 = 3_000_000
-    cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), m3, 900.0)]
+    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in one sitting:
+    IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps, residual PPO on ``mismatch``, ``noisy`` and
+    ``slippery`` at 3 seeds × 1 M, IPPO on the procedural task at 2 seeds × 2 M."""
+    cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 3_000_000, 900.0)]
     cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual", tuple(range(5)), m3, 900.0) for s in ("mismatch", "noisy", "slippery")
+        Cell(f"{s}-torque-5ms-v0", "residual", (0, 1, 2), 1_000_000, 900.0) for s in ("mismatch", "noisy", "slippery")
     ]
-    cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1, 2), m3, 900.0)]
-    cells += [Cell("paper-torque-5ms-v0", "ippo", tuple(range(5)), m3, 900.0)]
+    cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 2_000_000, 900.0)]
     return cells
 
 
@@ -501,7 +501,7 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(
         prog="python -m training.leaderboard",
         description="Train the reference learners on a grid of tasks and rank them against the analytic laws.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     p.add_argument("--grid", choices=sorted(GRIDS), default="smoke", help="which grid to run")
     p.add_argument("--out", default="runs/leaderboard", help="output folder (runs, Tune state, tables)")
