@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from sync_formation_env import EnvConfig, FormationRanges, formation_seeds, generate_formation, make_config
+from sync_formation_env._cli import DefaultsHelpFormatter
 
 from . import make_policy
 from .gains import gain_preset
@@ -304,7 +305,8 @@ def summary_markdown(summary: list[dict[str, Any]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m baselines.sync_study", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m baselines.sync_study", description=__doc__.split("\n\n")[0],
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--candidates", nargs="+", default=list(CANDIDATES), help=f"of: {', '.join(CANDIDATES)}")
     p.add_argument("--draws", type=int, default=20, help="procedural formations besides `asymmetric` (default 20)")
     p.add_argument("--torque-limit", nargs="+", default=["inf", "50"], help="τ_max [N·m] ('inf' = unlimited)")

@@ -61,6 +61,8 @@ def test_help_shows_every_default(module, monkeypatch):
     for action in parser._actions:
         if isinstance(action, argparse._HelpAction) or action.nargs == 0 or action.default is argparse.SUPPRESS:
             continue  # -h and on/off flags (off unless given)
+        if not action.option_strings and action.required:
+            continue  # a required positional argument has no default to show
         text = formatter._expand_help(action) if action.help else ""
         if "default:" not in text:
             missing.append(action.dest)

@@ -72,7 +72,12 @@ def test_pettingzoo_info_rows_equal_the_batched_entries():
 
 
 def test_termination_reasons_are_exported_at_package_level():
-    assert sync_formation_env.TERMINATION_REASONS == ("", "position_error_bound", "non_finite_state")
+    assert sync_formation_env.TERMINATION_REASONS == (
+        "",
+        "position_error_bound",
+        "non_finite_state",
+        "observation_overflow",
+    )
     assert "TERMINATION_REASONS" in sync_formation_env.__all__ and "INFO_KEYS" in sync_formation_env.__all__
 
 

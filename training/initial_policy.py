@@ -20,6 +20,7 @@ import numpy as np
 
 from baselines import make_policy
 from baselines.rollout import run_episodes
+from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.seeds import VALIDATION_SEEDS
 
 from .config import ALGOS, MODES, TrainConfig
@@ -69,10 +70,11 @@ def _analytic_return(scenario: str, name: str, seeds: list[int]) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m training.initial_policy", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m training.initial_policy", description=__doc__.split("\n\n")[0],
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--scenario", default="paper", help="scenario preset")
-    p.add_argument("--algo", default="ppo", choices=ALGOS)
-    p.add_argument("--mode", default="scratch", choices=MODES)
+    p.add_argument("--algo", default="ppo", choices=ALGOS, help="algorithm whose initial policy is built")
+    p.add_argument("--mode", default="scratch", choices=MODES, help="residual or scratch (sets the default log std)")
     p.add_argument("--log-std-init", type=float, nargs="+", default=[None], help="initial log std(s) to compare")
     p.add_argument("--seeds", type=int, default=5, help="how many validation seeds (the first of VALIDATION_SEEDS)")
     args = p.parse_args(argv)

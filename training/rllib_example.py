@@ -20,6 +20,7 @@ import math
 import sys
 from typing import Any
 
+from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.scenarios import scenario_names
 
 __all__ = ["ENV_NAME", "POLICY_ID", "make_rllib_env", "build_config", "train_rllib", "main"]
@@ -156,7 +157,7 @@ def train_rllib(config: Any, iterations: int, *, checkpoint: str | None = None, 
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m training.rllib_example", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--scenario", default="mismatch", choices=scenario_names(), help="scenario preset")
     p.add_argument("--horizon", type=float, default=None, help="episode length [s] (default: the scenario's)")
     p.add_argument("--iterations", type=int, default=20, help="training iterations")

@@ -48,6 +48,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sync_formation_env._cli import DefaultsHelpFormatter
+
 from .config import MODES, TrainConfig, parse_args
 
 __all__ = [
@@ -502,7 +504,7 @@ def _build_parser() -> argparse.ArgumentParser:
     from baselines.evaluate import parse_seeds
 
     p = argparse.ArgumentParser(prog="python -m training.tune_runner", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+                                formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument(
         "command", choices=("grid", "sweep"), help="grid: every scenario × mode × seed; sweep: sample a space"
     )
