@@ -102,6 +102,10 @@ class ModelPolicy:
     :param env_action_mode: the evaluation environment's ``action_mode`` (``"normalized"`` or ``"physical"``).
     :param env_torque_limit: the evaluation environment's torque limit [N·m] (may be ``inf`` in physical mode).
     :param hold: residual models: a new residual every ``hold`` steps, held in between (as in training).
+    :param interface: the action interface the model was trained on and acts in (``"torque"`` or
+        ``"velocity"``; the environment must have the same).
+    :param train_velocity_limits: velocity interface: ``(v_max, ω_max)`` of one training action unit.
+    :param env_velocity_limits: velocity interface: ``(v_max, ω_max)`` of the evaluation environment.
     """
 
     def __init__(
@@ -119,7 +123,15 @@ class ModelPolicy:
         env_action_mode: str,
         env_torque_limit: float,
         hold: int = 1,
+        interface: str = "torque",
+        train_velocity_limits: tuple[float, float] | None = None,
+        env_velocity_limits: tuple[float, float] | None = None,
     ) -> None:
+        if interface == "velocity":
+            self._init_velocity(env_action_mode, train_velocity_limits, env_velocity_limits)
+            env_torque_limit = train_torque_limit  # torques are the inner loop's: no torque conversion
+        elif interface != "torque":
+            raise ValueError(f"interface must be 'torque' or 'velocity', got {interface!r}")
         if not (math.isfinite(train_torque_limit) and train_torque_limit > 0):
             raise ValueError(f"train_torque_limit must be finite and > 0 N·m, got {train_torque_limit!r}")
         if env_action_mode not in ("normalized", "physical"):
@@ -135,12 +147,26 @@ class ModelPolicy:
         self.observe_base_action = observe_base_action
         self.train_torque_limit = float(train_torque_limit)
         self.env_action_mode = env_action_mode
+        self.interface = interface
+        if interface == "velocity":
+            return
         if env_action_mode == "physical":
             self._to_env = self.train_torque_limit  # training unit -> N·m
         elif env_torque_limit == self.train_torque_limit:
             self._to_env = None  # the training units themselves: no conversion (bit for bit)
         else:
             self._to_env = self.train_torque_limit / float(env_torque_limit)
+
+    def _init_velocity(self, env_action_mode: str, train: Any, env: Any) -> None:
+        """Unit conversion of a velocity-command model: one training unit is ``(v_max, ω_max)`` of training."""
+        if train is None or (env_action_mode == "normalized" and env is None):
+            raise ValueError("a velocity-interface model needs the training and environment velocity limits")
+        t = np.asarray(train, dtype=float)
+        if env_action_mode == "physical":
+            self._to_env_velocity: np.ndarray | None = t  # training unit -> m/s, rad/s
+        else:
+            e = np.asarray(env, dtype=float)
+            self._to_env_velocity = None if np.array_equal(t, e) else t / e
 
     def reset(self, batch_size: int, env_ids: np.ndarray | None = None) -> None:
         if self.base is not None:
@@ -171,6 +197,8 @@ class ModelPolicy:
             out = compose_residual(a_base, a, self.alpha, -1.0, 1.0)
         else:
             out = np.clip(a, -1.0, 1.0).astype(np.float32)
+        if self.interface == "velocity":
+            return out if self._to_env_velocity is None else out.astype(np.float64) * self._to_env_velocity
         if self._to_env is None:
             return out
         return out.astype(np.float64) * self._to_env  # float64: N·m = the normalised path's torque, bit for bit
@@ -208,7 +236,12 @@ def load_model_policy(path: str | Path, env_config: Any) -> ModelPolicy:
     if stats.is_file():
         with np.load(stats) as z:
             mean, var, clip_obs, eps = z["mean"], z["var"], float(z["clip_obs"]), float(z["epsilon"])
-    train_cfg = make_config(cfg["scenario"])
+    train_cfg = _training_env_config(cfg)
+    if train_cfg.action_interface != env_config.action_interface:
+        raise ValueError(
+            f"{path} was trained with {train_cfg.action_interface} actions; the environment takes "
+            f"{env_config.action_interface} actions (evaluate it on its own task)"
+        )
     if train_cfg.action_mode != "normalized" or not math.isfinite(train_cfg.torque_limit):
         raise ValueError(
             f"{path} was trained on {cfg['scenario']!r} in {train_cfg.action_mode!r} action mode with torque limit "
@@ -235,4 +268,16 @@ def load_model_policy(path: str | Path, env_config: Any) -> ModelPolicy:
         env_action_mode=env_config.action_mode,
         env_torque_limit=float(env_config.torque_limit),
         hold=int(cfg.get("residual_hold", 1)) if cfg["mode"] == "residual" else 1,
+        interface=train_cfg.action_interface,
+        train_velocity_limits=train_cfg.velocity_loop.limits(train_cfg.robot),
+        env_velocity_limits=env_config.velocity_loop.limits(env_config.robot),
     )
+
+
+def _training_env_config(cfg: dict[str, Any]) -> Any:
+    """The environment settings a run trained on: its task's, or its scenario's."""
+    if cfg.get("task"):
+        from sync_formation_env.tasks import make_task
+
+        return make_task(cfg["task"]).config
+    return make_config(cfg["scenario"])

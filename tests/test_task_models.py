@@ -1,0 +1,41 @@
+"""Models trained on a task act in that task's units when loaded for evaluation."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from baselines import load_policy  # noqa: E402
+from sync_formation_env.tasks import make_task  # noqa: E402
+from training.config import TrainConfig  # noqa: E402
+from training.train import train  # noqa: E402
+
+
+@pytest.mark.parametrize("task_id", ["paper-vel-50ms-v0", "noisy-torque-5ms-v0"])
+def test_a_task_model_acts_exactly_as_its_network_says(tmp_path, task_id):
+    """The loader takes the training settings from the run's task: a scenario default (mismatch, 30 N·m)
+    must not rescale the actions of a model trained on a task with other limits (it did, by 30/50)."""
+    from stable_baselines3 import PPO
+
+    cfg = TrainConfig(task=task_id, mode="scratch", num_envs=2, n_steps=16, batch_size=64, total_timesteps=128,
+                      out_dir=str(tmp_path), name="m", progress=False, checkpoint_every=0, log_every=64)  # fmt: skip
+    run = train(cfg)
+    task = make_task(task_id)
+    pol = load_policy(str(run / "model.zip"), task.config)
+    env = task.batched_env(2)
+    obs, _ = env.reset(seed=list(task.validation_seeds[:2]))
+    pol.reset(2)
+    got = pol(obs)
+    model = PPO.load(str(run / "model.zip"), device="cpu")
+    with np.load(run / "obs_rms.npz") as z:
+        x = np.clip((obs.reshape(-1, obs.shape[-1]) - z["mean"]) / np.sqrt(z["var"] + z["epsilon"]), -10, 10)
+    want = np.clip(model.predict(x.astype(np.float32), deterministic=True)[0], -1, 1).reshape(got.shape)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+
+
+def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
+    cfg = TrainConfig(task="paper-vel-50ms-v0", mode="scratch", num_envs=1, n_steps=16, batch_size=32,
+                      total_timesteps=32, out_dir=str(tmp_path), name="v", progress=False, checkpoint_every=0)  # fmt: skip
+    run = train(cfg)
+    with pytest.raises(ValueError, match="trained with velocity actions"):
+        load_policy(str(run / "model.zip"), make_task("paper-torque-5ms-v0").config)
