@@ -3,7 +3,7 @@
 from .actuators import ActuatorSpec
 from .config import EnvConfig, RewardWeights
 from .disturbances import Disturbance
-from .engine import Engine, StepResult
+from .engine import TERMINATION_REASONS, Engine, StepResult
 from .env import SyncFormationEnv, parallel_env
 from .formation import (
     CircleCentre,
@@ -15,6 +15,7 @@ from .formation import (
     LineCentre,
     Sinusoid,
 )
+from .info import INFO_KEYS
 from .observation import OBS_INDEX, OBS_NAMES
 from .params import RobotParams
 from .procedural import (
@@ -34,7 +35,7 @@ __all__ = [
     "ActuatorSpec", "Disturbance", "DomainRandomization", "SCENARIOS", "SensingSpec",
     "CircleCentre", "Constant", "Engine", "EnvConfig", "ExponentialApproach", "FixedCentre", "FormationRanges",
     "FormationSpec", "LemniscateCentre", "LineCentre", "OBS_INDEX", "OBS_NAMES", "RewardWeights", "RobotParams",
-    "Sinusoid",
-    "StepResult", "SyncFormationEnv", "TEST_FORMATION_SEEDS", "TRAIN_FORMATION_SEEDS", "formation_seeds",
-    "generate_formation", "make_config", "parallel_env", "scenario_names", "__version__",
+    "Sinusoid", "StepResult", "SyncFormationEnv", "TERMINATION_REASONS", "INFO_KEYS", "TEST_FORMATION_SEEDS",
+    "TRAIN_FORMATION_SEEDS", "formation_seeds", "generate_formation", "make_config", "parallel_env",
+    "scenario_names", "__version__",
 ]  # fmt: skip

@@ -255,18 +255,27 @@ class EnvConfig:
         return tuple(f.name for f in dataclasses.fields(cls))
 
     @classmethod
-    def from_kwargs(cls, base: EnvConfig | None = None, **kwargs: Any) -> EnvConfig:
-        """``base`` (default: all defaults) with ``kwargs`` replaced; unknown keywords raise ``ValueError``."""
-        names = cls.field_names()
-        if "control_dt" in kwargs:
-            kwargs = dict(kwargs)
-            kwargs["frame_skip"] = cls._frame_skip_of(kwargs.pop("control_dt"), kwargs, base)
+    def check_keywords(cls, kwargs: dict[str, Any], extra: tuple[str, ...] = ()) -> None:
+        """Raise ``ValueError`` for keywords that are neither fields nor ``extra`` (a caller's own arguments).
+
+        :param kwargs: the keywords to check.
+        :param extra: the other keywords the caller accepts; listed with the fields in the message.
+        """
+        names = extra + cls.field_names() + ("control_dt",)
         unknown = [k for k in kwargs if k not in names]
         if unknown:
             hints = []
             for k in unknown:
                 close = difflib.get_close_matches(k, names, n=1)
                 hints.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
-            raise ValueError(f"unknown setting(s) {', '.join(hints)}; allowed: {', '.join((*names, 'control_dt'))}")
+            raise ValueError(f"unknown setting(s) {', '.join(hints)}; allowed: {', '.join(names)}")
+
+    @classmethod
+    def from_kwargs(cls, base: EnvConfig | None = None, **kwargs: Any) -> EnvConfig:
+        """``base`` (default: all defaults) with ``kwargs`` replaced; unknown keywords raise ``ValueError``."""
+        cls.check_keywords(kwargs)
+        if "control_dt" in kwargs:
+            kwargs = dict(kwargs)
+            kwargs["frame_skip"] = cls._frame_skip_of(kwargs.pop("control_dt"), kwargs, base)
         base = base if base is not None else cls()
         return dataclasses.replace(base, **kwargs)

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -378,5 +378,21 @@ def task_table() -> str:
     return "\n".join(rows)
 
 
-if __name__ == "__main__":
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m sync_formation_env.tasks``: print :func:`task_table`."""
+    import argparse
+
+    from ._cli import DefaultsHelpFormatter
+
+    p = argparse.ArgumentParser(
+        prog="python -m sync_formation_env.tasks",
+        description="Print the Markdown table of the task suite (as in docs/tasks.md).",
+        formatter_class=DefaultsHelpFormatter,
+    )
+    p.parse_args(argv)
     print(task_table())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
