@@ -96,6 +96,10 @@ class ConcatBatchedEnv:
     def state(self) -> np.ndarray:
         return np.concatenate([p.state() for p in self.parts], axis=0)
 
+    def final_state(self) -> np.ndarray:
+        """:meth:`BatchedEnv.final_state <sync_formation_env.vector.BatchedEnv.final_state>` of every part."""
+        return np.concatenate([p.final_state() for p in self.parts], axis=0)
+
     def render(self) -> np.ndarray | None:
         return None
 

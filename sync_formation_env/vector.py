@@ -181,6 +181,7 @@ class BatchedEnv:
         self._ep_err_max = np.zeros(shape)
         self._started = False
         self._no_episode: dict[str, np.ndarray] | None = None
+        self._final_state: np.ndarray | None = None
         self._robot_params, self._param_factors = robot_param_arrays(self.engine)
 
     # ------------------------------------------------------------------------------------------
@@ -200,6 +201,7 @@ class BatchedEnv:
         res = self.engine.reset(self._rngs)  # type: ignore[arg-type]
         self._robot_params, self._param_factors = robot_param_arrays(self.engine)
         self._clear_stats(slice(None))
+        self._final_state = None
         self._started = True
         infos = batched_infos(self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors)
         infos["reset_mask"] = np.ones(self.num_envs, dtype=bool)
@@ -230,6 +232,7 @@ class BatchedEnv:
         obs = res.obs
         params, factors = self._robot_params, self._param_factors  # the finished episodes' (final info)
         lateral, slipping = self.engine.lateral_velocity, self.engine.slipping
+        self._final_state = self.engine.global_state() if ids.size else None
         if ids.size:
             state = state.copy()  # the reset below overwrites the finished environments' rows in place
             lateral, slipping = lateral.copy(), slipping.copy()
@@ -281,6 +284,15 @@ class BatchedEnv:
     def state(self) -> np.ndarray:
         """Global state of every environment for centralised critics, ``(B, 12·N + 5)`` float32."""
         return self.engine.global_state()
+
+    def final_state(self) -> np.ndarray:
+        """Global state at the end of the last :meth:`step`, before its automatic resets, ``(B, 12·N + 5)``.
+
+        The :meth:`state` counterpart of ``infos["final_observation"]``: a centralised critic bootstraps a
+        truncated episode from it. Equal to :meth:`state` where no environment finished (and after
+        :meth:`reset`); computed only at steps where some environment finished.
+        """
+        return self.state() if self._final_state is None else self._final_state
 
     def render(self) -> np.ndarray | None:
         """The ``render_env``-th environment's current frame, ``(H, W, 3)`` uint8 (``None`` without a render mode)."""

@@ -165,3 +165,24 @@ def test_diverged_environment_is_reset_and_the_others_stay_finite():
     assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
     obs, rew, term, _, info = env.step(np.zeros((2, 4, 2)))
     assert not term.any() and np.all(np.isfinite(obs)) and np.all(np.isfinite(env._ep_err_sum))
+
+
+def test_final_state_is_the_state_before_the_automatic_reset():
+    """``final_state()`` is to ``state()`` what ``final_observation`` is to ``obs``: the ended episode's last
+    global state, equal to a twin environment's whose episode goes on, except the time fraction."""
+    short = BatchedEnv(2, "paper", horizon=0.01)  # 2 physics steps per episode
+    long_ = BatchedEnv(2, "paper", horizon=0.02)
+    short.reset(seed=3)
+    long_.reset(seed=3)
+    np.testing.assert_array_equal(short.final_state(), short.state())
+    rng = np.random.default_rng(0)
+    for _ in range(2):
+        a = rng.uniform(-1, 1, (2, short.n_robots, 2)).astype(np.float32)
+        _, _, _, trunc, _ = short.step(a)
+        long_.step(a)
+    assert trunc.all()
+    fin, ref = short.final_state(), long_.state()
+    np.testing.assert_array_equal(fin[:, -5], 1.0)  # the ended episode's last step
+    np.testing.assert_array_equal(np.delete(fin, -5, axis=1), np.delete(ref, -5, axis=1))
+    np.testing.assert_array_equal(short.state()[:, -5], 0.0)  # state() is the new episode's
+    assert not np.array_equal(short.state(), fin)
