@@ -16,7 +16,9 @@ Named policies (:data:`POLICY_NAMES`):
 
 Model files: :func:`load_policy` accepts a path whose suffix has a loader registered with
 :func:`register_policy_loader`; ``.zip`` files trained by ``training.train`` are registered here
-(:func:`baselines.residual.load_model_policy`, which imports stable-baselines3 only when a model is loaded).
+(:func:`baselines.residual.load_model_policy`, which imports stable-baselines3 only when a model is loaded), and
+``.mappo`` files trained by ``training.mappo`` (:func:`baselines.mappo_policy.load_mappo_policy`, which needs
+the ``marl`` extra).
 """
 
 from __future__ import annotations
@@ -116,3 +118,12 @@ def _load_sb3_model(path: str, config: EnvConfig) -> Policy:
 
 
 register_policy_loader(".zip", _load_sb3_model)
+
+
+def _load_mappo(path: str, config: EnvConfig) -> Policy:
+    from .mappo_policy import load_mappo_policy
+
+    return load_mappo_policy(path, config)
+
+
+register_policy_loader(".mappo", _load_mappo)

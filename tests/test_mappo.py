@@ -1,0 +1,152 @@
+"""MAPPO through TorchRL (``training.mappo``, ``baselines.mappo_policy``): the TorchRL environment, a smoke
+training whose saved policy loads and evaluates on a task, and the CLI's errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="MAPPO needs the marl extra (torch, torchrl)")
+pytest.importorskip("torchrl", reason="MAPPO needs the marl extra: pip install 'sync-formation-env[marl]'")
+
+from baselines import load_policy  # noqa: E402
+from baselines.mappo_policy import GROUP  # noqa: E402
+from baselines.task_eval import evaluate_on_task  # noqa: E402
+from sync_formation_env.tasks import make_task  # noqa: E402
+from training.mappo import TRAIN_SEED_OFFSET, MappoConfig, TaskTorchRLEnv, main, train  # noqa: E402
+
+TASK = "paper-vel-50ms-v0"
+
+
+def _actions(rng: np.random.Generator, b: int, n: int) -> np.ndarray:
+    return rng.uniform(-1, 1, (b, n, 2)).astype(np.float32)
+
+
+def test_env_matches_pettingzoo_wrapper():
+    """Environment 0 of the batched TorchRL env is TorchRL's PettingZooWrapper on parallel_env(), step for step."""
+    from torchrl.envs import PettingZooWrapper
+
+    task = make_task(TASK)
+    ours = TaskTorchRLEnv(task, 2)
+    ref = PettingZooWrapper(task.parallel_env(), return_state=True, use_mask=False, categorical_actions=False)
+    assert set(ref.group_map) == {GROUP}
+    seed = TRAIN_SEED_OFFSET + 7
+    a, b = ours.reset(seed=seed), ref.reset(seed=seed)
+    ours.set_seed(seed)  # set_seed: the same first episode
+    np.testing.assert_array_equal(ours.reset()[GROUP, "observation"].numpy(), a[GROUP, "observation"].numpy())
+    np.testing.assert_array_equal(a[GROUP, "observation"][0].numpy(), b[GROUP, "observation"].numpy())
+    np.testing.assert_array_equal(a["state"][0].numpy(), b["state"].numpy())
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        act = _actions(rng, 2, 4)
+        a.set((GROUP, "action"), torch.as_tensor(act))
+        b.set((GROUP, "action"), torch.as_tensor(act[0]))
+        a, b = ours.step(a)["next"], ref.step(b)["next"]
+        np.testing.assert_allclose(a[GROUP, "observation"][0].numpy(), b[GROUP, "observation"].numpy(), atol=1e-6)
+        np.testing.assert_allclose(a["state"][0].numpy(), b["state"].numpy(), atol=1e-6)
+        np.testing.assert_allclose(a[GROUP, "reward"][0].numpy(), b[GROUP, "reward"].numpy(), atol=1e-6)
+
+
+def test_truncation_reports_last_state_then_new_episode():
+    """At the horizon, ``next`` holds the ended episode's last step (time fraction 1), the next reset the new one."""
+    task = make_task(TASK, horizon=0.15)  # 3 control steps
+    env = TaskTorchRLEnv(task, 3)
+    env.set_seed(TRAIN_SEED_OFFSET)
+    td = env.reset()
+    first = td[GROUP, "observation"].clone()
+    rng = np.random.default_rng(1)
+    for k in range(3):
+        td.set((GROUP, "action"), torch.as_tensor(_actions(rng, 3, 4)))
+        out, td = env.step_and_maybe_reset(td)
+        nxt = out["next"]
+        assert bool(nxt["truncated"].all()) == (k == 2)
+    assert np.allclose(nxt["state"][:, -5].numpy(), 1.0)  # time fraction of the ended episodes' last step
+    assert np.allclose(td["state"][:, -5].numpy(), 0.0)  # the new episodes start
+    assert not torch.equal(td[GROUP, "observation"], nxt[GROUP, "observation"])
+    assert not torch.equal(td[GROUP, "observation"], first)  # the stream continued, not re-seeded
+    assert len(env.finished_episodes) == 3
+
+
+def _smoke_cfg(tmp_path, **kw) -> MappoConfig:
+    base = dict(task=TASK, seed=0, total_timesteps=800, num_envs=2, rollout_steps=50, minibatch_size=50, epochs=1,
+                norm_steps=10, out=str(tmp_path), progress=False)  # fmt: skip
+    return MappoConfig(**{**base, **kw})
+
+
+def test_smoke_training_outputs_load_and_evaluate(tmp_path):
+    cfg = _smoke_cfg(tmp_path)
+    run = train(cfg)
+    assert run == tmp_path / "mappo_paper-vel-50ms-v0_s0"
+    assert json.loads((run / "config.json").read_text())["total_timesteps"] == 800
+    rows = list(csv.DictReader((run / "progress.csv").open()))
+    assert [int(r["robot_steps"]) for r in rows] == [400, 800]  # 2 envs × 50 steps × 4 robots per update
+    assert all(float(r["wall_s"]) >= 0 for r in rows)
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["robot_steps"] == 800 and summary["wall_s"] >= 0
+    task = make_task(TASK)
+    pol = load_policy(str(run / "policy.mappo"), task.config)
+    obs, _ = task.batched_env(3).reset(seed=5)
+    act = pol(obs)
+    assert act.shape == (3, 4, 2) and act.dtype == np.float32
+    assert np.all(np.abs(act) <= 1.0)
+    np.testing.assert_array_equal(act, pol(obs))  # deterministic
+    res = evaluate_on_task(TASK, str(run / "policy.mappo"), "validation", max_episodes=2)
+    assert res["seeds"] == list(task.validation_seeds[:2])
+    assert len(res["episodes"]) == 2
+    assert np.isfinite(res["summary"]["rms_position_error"]["mean"])
+    with pytest.raises(ValueError, match="already holds a trained policy"):
+        train(cfg)
+
+
+def test_saved_policy_is_the_trained_actor_mean(tmp_path):
+    """The loader's action is the trained actor's deterministic output (tanh of the mean, on the box)."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    run = train(_smoke_cfg(tmp_path, name="a"))
+    pol = load_policy(str(run / "policy.mappo"), make_task(TASK).config)
+    x = np.random.default_rng(2).normal(size=(2, 4, 29)).astype(np.float32)
+    from tensordict import TensorDict
+
+    td = TensorDict({GROUP: TensorDict({"observation": torch.as_tensor(x)}, batch_size=(2, 4))}, batch_size=(2,))
+    with torch.no_grad():
+        pol.actor.module[0](td)
+        loc = td[GROUP, "loc"].numpy()
+        with set_exploration_type(ExplorationType.RANDOM):
+            sampled = pol.actor(td.clone())[GROUP, "action"].numpy()
+    np.testing.assert_allclose(pol(x), np.tanh(loc), atol=1e-5)
+    assert not np.allclose(sampled, pol(x))  # exploration noise exists, and evaluation turns it off
+
+
+def test_loader_rejects_another_robot_count(tmp_path):
+    run = train(_smoke_cfg(tmp_path, name="b"))
+    other = make_task("asymmetric-vel-50ms-v0").config  # 5 robots
+    with pytest.raises(ValueError, match="n_robots"):
+        load_policy(str(run / "policy.mappo"), other)
+    torque = make_task("paper-torque-50ms-v0").config
+    with pytest.raises(ValueError, match="action_interface"):
+        load_policy(str(run / "policy.mappo"), torque)
+    bad = tmp_path / "junk.mappo"
+    bad.write_bytes(b"not a policy")
+    with pytest.raises(ValueError, match="cannot read"):
+        load_policy(str(bad), make_task(TASK).config)
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--task", "paper-v9"], "unknown task"),
+        (["--total-timesteps", "0"], "total_timesteps must be an integer >= 1"),
+        (["--minibatch-size", "100000"], "minibatch_size"),
+        (["--gamma", "1.5"], "gamma must be in"),
+        (["--backend", "ray"], "invalid choice"),
+        (["--learning-rate", "nan"], "learning_rate must be a number > 0"),
+    ],
+)
+def test_cli_rejects_bad_values(flags, message, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(flags)
+    assert info.value.code == 2
+    assert message in capsys.readouterr().err

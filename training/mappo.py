@@ -1,0 +1,436 @@
+"""MAPPO on a task of the suite through TorchRL: a shared actor on each robot's observation and a centralised
+critic on the global state ``env.state()``.
+
+    python -m training.mappo --task paper-vel-50ms-v0 --seed 0 --total-timesteps 3000000 --out runs
+
+The algorithm is TorchRL's: ``Collector`` (rollouts), ``ClipPPOLoss`` (clipped surrogate, value loss,
+entropy bonus), ``GAE`` (advantages), ``ReplayBuffer`` with a sampler without replacement (minibatches);
+the networks are in :mod:`baselines.mappo_policy`. The environment side is :class:`TaskTorchRLEnv`, a TorchRL
+``EnvBase`` over the task's batched engine (``task.batched_env(B)``: the same physics as ``parallel_env()``,
+stepped ``B`` environments at a time) with the key layout of TorchRL's ``PettingZooWrapper`` on the task's
+``parallel_env()`` (group ``"robot"``, ``("robot", "observation")``, ``("robot", "action")``,
+``("robot", "reward")``, ``"state"``); ``--backend pettingzoo`` trains on ``PettingZooWrapper`` itself (one
+environment, two orders of magnitude slower: for checks, not for results).
+
+Seeding: training environment ``j`` of training seed ``seed`` starts from episode seed
+``1_000_000 + 1000·seed + j`` and continues its own stream at every automatic reset (never a validation or
+test seed); torch is seeded with ``seed``.
+
+Outputs under ``<out>/<name>/`` (``name`` defaults to ``mappo_<task>_s<seed>``): ``config.json``,
+``progress.csv`` (learning curve: robot-steps, wall-clock, the finished training episodes' mean errors and
+the losses), ``policy.mappo`` (the actor, loadable by ``baselines.load_policy`` / ``baselines.evaluate
+--policy`` / ``baselines.task_eval``) and ``summary.json`` (``robot_steps``, ``wall_s``, ...).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.mappo_policy import FORMAT_VERSION, GROUP, POLICY_SUFFIX, build_actor, build_critic
+from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env.observation import OBS_DIM
+from sync_formation_env.tasks import Task, make_task, task_ids
+
+__all__ = ["MappoConfig", "TaskTorchRLEnv", "TRAIN_SEED_OFFSET", "train", "parse_args", "main"]
+
+#: training streams: environment ``j`` of training seed ``s`` starts from ``TRAIN_SEED_OFFSET + 1000·s + j``
+TRAIN_SEED_OFFSET = 1_000_000
+BACKENDS = ("batched", "pettingzoo")
+CURVE_COLUMNS = ("robot_steps", "wall_s", "episodes", "team_return", "team_mean_position_error",
+                 "team_mean_sync_error", "team_final_position_error", "loss_objective", "loss_critic",
+                 "loss_entropy")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class MappoConfig:
+    """One MAPPO training run; every field is a ``--flag`` of the CLI (``_`` -> ``-``)."""
+
+    task: str = "paper-vel-50ms-v0"  #: task id (sync_formation_env.tasks)
+    seed: int = 0  #: training seed (environment streams and torch)
+    total_timesteps: int = 2_000_000  #: training budget in robot-steps (environment steps × robots)
+    time_budget_s: float = 600.0  #: stop after the first update past this wall-clock time [s]
+    out: str = "runs"  #: parent folder of the run folder
+    name: str = ""  #: run folder name (default: mappo_<task>_s<seed>)
+    backend: str = "batched"  #: batched (TaskTorchRLEnv over the batched engine) or pettingzoo (PettingZooWrapper)
+    num_envs: int = 64  #: environments stepped together (batched backend)
+    rollout_steps: int = 100  #: control steps per environment per update
+    epochs: int = 10  #: PPO epochs per update
+    minibatch_size: int = 1600  #: environment-steps per minibatch (each holds all robots of that step)
+    learning_rate: float = 3e-4  #: Adam step size
+    gamma: float = 0.99  #: discount factor
+    gae_lambda: float = 0.95  #: GAE lambda
+    clip_epsilon: float = 0.2  #: PPO clip range
+    entropy_coef: float = 1e-4  #: entropy bonus weight
+    max_grad_norm: float = 1.0  #: gradient clipping (L2 norm)
+    hidden: int = 64  #: units per hidden layer (actor and critic)
+    depth: int = 2  #: hidden layers (actor and critic)
+    norm_steps: int = 200  #: control steps of random actions used to measure the input normalisation
+    torch_threads: int = 1  #: torch intra-op threads
+    progress: bool = True  #: print a progress line after every update
+
+    def __post_init__(self) -> None:
+        if self.task not in task_ids(latest_only=False):
+            raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(task_ids())}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        ints = ("seed", "total_timesteps", "num_envs", "rollout_steps", "epochs", "minibatch_size", "hidden", "depth",
+                "norm_steps", "torch_threads")  # fmt: skip
+        for k in ints:
+            v = getattr(self, k)
+            lo = 0 if k == "seed" else 1
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ValueError(f"{k} must be an integer >= {lo}, got {v!r}")
+        pos = ("time_budget_s", "learning_rate", "clip_epsilon", "max_grad_norm")
+        for k in pos:
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 and not math.isnan(v)):
+                raise ValueError(f"{k} must be a number > 0, got {v!r}")
+        for k in ("gamma", "gae_lambda"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and 0 < v <= 1):
+                raise ValueError(f"{k} must be in (0, 1], got {v!r}")
+        if not (isinstance(self.entropy_coef, (int, float)) and 0 <= self.entropy_coef < math.inf):
+            raise ValueError(f"entropy_coef must be a finite number >= 0, got {self.entropy_coef!r}")
+        if self.minibatch_size > self.frames_per_batch:
+            raise ValueError(
+                f"minibatch_size={self.minibatch_size} exceeds the environment-steps of one update "
+                f"({self.frames_per_batch} = num_envs × rollout_steps); lower it or raise rollout_steps"
+            )
+        if self.name and ("/" in self.name or self.name in (".", "..")):
+            raise ValueError(f"name must be a plain folder name, got {self.name!r}")
+
+    @property
+    def envs(self) -> int:
+        """Environments stepped together (1 with the PettingZoo backend)."""
+        return self.num_envs if self.backend == "batched" else 1
+
+    @property
+    def frames_per_batch(self) -> int:
+        """Environment-steps per update."""
+        return self.envs * self.rollout_steps
+
+    @property
+    def run_dir(self) -> Path:
+        return Path(self.out) / (self.name or f"mappo_{self.task}_s{self.seed}")
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), indent=2)
+
+
+def _env_class() -> type:
+    import torch
+    from tensordict import TensorDict
+    from torchrl.data import Bounded, Categorical, Composite, Unbounded
+    from torchrl.envs import EnvBase
+
+    class _TaskTorchRLEnv(EnvBase):
+        """A task's batched engine as a TorchRL environment with ``batch_size=[B]`` (see :class:`TaskTorchRLEnv`)."""
+
+        def __init__(self, task: Task, num_envs: int) -> None:
+            super().__init__(device="cpu", batch_size=torch.Size([num_envs]))
+            self.task = task
+            self.batched = task.batched_env(num_envs)
+            B, N = num_envs, self.batched.n_robots
+            self.n_robots = N
+            state_dim = int(self.batched.engine.state_low.shape[-1]) if hasattr(self.batched, "engine") else None
+            if state_dim is None:
+                state_dim = 12 * N + 5
+            low = torch.as_tensor(self.batched.action_space.low).expand(B, N, 2)
+            high = torch.as_tensor(self.batched.action_space.high).expand(B, N, 2)
+            self.observation_spec = Composite(
+                {GROUP: Composite(observation=Unbounded(shape=(B, N, OBS_DIM)), shape=(B, N)),
+                 "state": Unbounded(shape=(B, state_dim))}, shape=(B,),
+            )  # fmt: skip
+            self.action_spec = Composite(
+                {GROUP: Composite(action=Bounded(low, high, (B, N, 2)), shape=(B, N))}, shape=(B,)
+            )
+            self.reward_spec = Composite(
+                {GROUP: Composite(reward=Unbounded(shape=(B, N, 1)), shape=(B, N))}, shape=(B,)
+            )
+            flag = Categorical(2, shape=(B, 1), dtype=torch.bool)
+            self.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=(B,))
+            self._seed: int | None = None
+            self._obs: np.ndarray | None = None
+            self._pending = np.zeros(B, dtype=bool)  # reset by the engine inside the last step
+            self.finished_episodes: list[dict[str, float]] = []
+
+        def _set_seed(self, seed: int | None) -> None:
+            self._seed = seed
+
+        def _out(self, obs: np.ndarray, state: np.ndarray) -> Any:
+            B, N = self.batch_size[0], self.n_robots
+            robot = TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)}, batch_size=(B, N))
+            return TensorDict({GROUP: robot, "state": torch.as_tensor(state, dtype=torch.float32)}, batch_size=(B,))
+
+        def _reset(self, tensordict: Any = None, **kwargs: Any) -> Any:
+            mask = None if tensordict is None else tensordict.get("_reset", None)
+            want = np.ones(self.batch_size[0], bool) if mask is None else mask.reshape(-1).numpy().astype(bool)
+            seed = kwargs.get("seed", self._seed)
+            if seed is None and self._obs is not None and np.all(self._pending[want]):
+                # the engine already started these environments' next episodes (same-step auto-reset)
+                self._pending[want] = False
+                out = self._out(self._obs, self.batched.state())
+            else:
+                obs, _ = self.batched.reset(seed=seed)
+                self._seed = None  # later resets continue each environment's stream
+                self._pending[:] = False
+                out = self._out(obs, self.batched.state())
+            z = torch.zeros(self.batch_size[0], 1, dtype=torch.bool)
+            out.update({"done": z, "terminated": z.clone(), "truncated": z.clone()})
+            return out
+
+        def _step(self, tensordict: Any) -> Any:
+            act = tensordict.get((GROUP, "action")).detach().numpy()
+            obs, rew, term, trunc, infos = self.batched.step(act)
+            done = term | trunc
+            self._obs, self._pending = obs, done.copy()
+            if done.any():
+                ep = infos["episode"]
+                for j in np.flatnonzero(done):
+                    self.finished_episodes.append(
+                        {
+                            k: float(ep[k][j])
+                            for k in (
+                                "team_return",
+                                "team_mean_position_error",
+                                "team_mean_sync_error",
+                                "team_final_position_error",
+                            )
+                        }  # fmt: skip
+                    )
+            out = self._out(infos["final_observation"], self.batched.final_state())  # the ended episodes' last step
+            out.get(GROUP).set("reward", torch.as_tensor(rew, dtype=torch.float32).unsqueeze(-1))
+            out.update({
+                "done": torch.as_tensor(done).unsqueeze(-1),
+                "terminated": torch.as_tensor(term).unsqueeze(-1),
+                "truncated": torch.as_tensor(trunc).unsqueeze(-1),
+            })  # fmt: skip
+            return out
+
+    return _TaskTorchRLEnv
+
+
+def TaskTorchRLEnv(task: str | Task, num_envs: int) -> Any:  # noqa: N802 — a class factory (torchrl is optional)
+    """A task as a TorchRL environment: ``num_envs`` environments of the batched engine, ``batch_size=[B]``.
+
+    Keys (as TorchRL's ``PettingZooWrapper`` on ``task.parallel_env()`` names them): ``("robot",
+    "observation")`` ``(B, N, 29)``, ``"state"`` ``(B, 12·N + 5)`` (``env.state()``), ``("robot", "action")``
+    ``(B, N, 2)`` in the task's action box, ``("robot", "reward")`` ``(B, N, 1)``, and ``done`` /
+    ``terminated`` / ``truncated`` ``(B, 1)``. The engine resets a finished environment inside the step
+    (:mod:`sync_formation_env.vector`); this environment reports the finished episode's last observation and
+    state (``final_observation``, ``final_state()``) as ``next`` and hands out the new episode's first one at
+    TorchRL's following partial reset, so truncated episodes bootstrap from their true last state.
+    ``set_seed(s)`` (or ``reset(seed=s)``) seeds the next full reset: environment ``j`` gets episode seed
+    ``s + j``; later resets continue each environment's stream.
+
+    :param task: a task id or :class:`~sync_formation_env.tasks.Task`.
+    :param num_envs: ``B`` (>= 1).
+    """
+    t = task if isinstance(task, Task) else make_task(task)
+    return _env_class()(t, num_envs)
+
+
+def _pettingzoo_env(task: Task) -> Any:
+    from torchrl.envs import PettingZooWrapper
+
+    return PettingZooWrapper(task.parallel_env(), return_state=True, use_mask=False, categorical_actions=False)
+
+
+def _input_stats(env: Any, steps: int) -> tuple[np.ndarray, ...]:
+    """Mean and scale of the observation columns and state columns under random actions (``steps`` steps)."""
+    import torch
+
+    with torch.no_grad():
+        roll = env.rollout(steps, break_when_any_done=False)
+    obs = roll.get((GROUP, "observation")).reshape(-1, OBS_DIM).numpy().astype(np.float64)
+    state = roll.get("state").reshape(-1, roll.get("state").shape[-1]).numpy().astype(np.float64)
+
+    def loc_scale(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        sd = x.std(axis=0)
+        return x.mean(axis=0), np.where(sd > 1e-6, sd, 1.0)
+
+    return (*loc_scale(obs), *loc_scale(state))
+
+
+def _save_policy(path: Path, actor: Any, cfg: MappoConfig, task: Task, low: np.ndarray, high: np.ndarray) -> None:
+    import torch
+
+    payload = {
+        "format": "sync_formation_mappo", "version": FORMAT_VERSION, "task": task.id,
+        "n_robots": task.config.n_robots, "action_interface": task.config.action_interface,
+        "action_mode": task.config.action_mode, "action_low": [float(x) for x in low],
+        "action_high": [float(x) for x in high], "arch": {"hidden": cfg.hidden, "depth": cfg.depth},
+        "actor": actor.state_dict(),
+    }  # fmt: skip
+    torch.save(payload, path)
+
+
+def _team_done(td: Any, n_robots: int) -> None:
+    """Copy the environment's ``done`` / ``terminated`` onto every robot (what the per-robot GAE reads)."""
+    for key in ("done", "terminated"):
+        flag = td.get(("next", key))
+        td.set(("next", GROUP, key), flag.unsqueeze(-2).expand(*flag.shape[:-1], n_robots, 1))
+
+
+def train(cfg: MappoConfig) -> Path:
+    """Run one MAPPO training; returns the run folder (it holds ``policy.mappo`` and ``summary.json``)."""
+    import torch
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
+    from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+    run = cfg.run_dir
+    if (run / f"policy{POLICY_SUFFIX}").is_file():
+        raise ValueError(f"{run} already holds a trained policy; choose another --name or --out")
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "config.json").write_text(cfg.to_json())
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(cfg.seed)
+    task = make_task(cfg.task)
+    n = task.config.n_robots
+    env = TaskTorchRLEnv(task, cfg.envs) if cfg.backend == "batched" else _pettingzoo_env(task)
+    env.set_seed(TRAIN_SEED_OFFSET + 1000 * cfg.seed)  # the training streams; the stats below use them too
+    obs_loc, obs_scale, st_loc, st_scale = _input_stats(env, cfg.norm_steps)
+    spec = env.full_action_spec[GROUP, "action"]
+    low, high = spec.space.low.reshape(-1, 2)[0].numpy(), spec.space.high.reshape(-1, 2)[0].numpy()
+    actor = build_actor(n, obs_loc, obs_scale, low, high, hidden=cfg.hidden, depth=cfg.depth)
+    critic = build_critic(n, st_loc, st_scale, hidden=cfg.hidden, depth=cfg.depth)
+    loss = ClipPPOLoss(actor_network=actor, critic_network=critic, clip_epsilon=cfg.clip_epsilon,
+                       entropy_coeff=cfg.entropy_coef, normalize_advantage=False)  # fmt: skip
+    loss.set_keys(reward=(GROUP, "reward"), action=(GROUP, "action"), value=(GROUP, "state_value"),
+                  done=(GROUP, "done"), terminated=(GROUP, "terminated"),
+                  sample_log_prob=(GROUP, "sample_log_prob"))  # fmt: skip
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=cfg.gamma, lmbda=cfg.gae_lambda)
+    optim = torch.optim.Adam(loss.parameters(), lr=cfg.learning_rate)
+    frames_total = -(-cfg.total_timesteps // n)  # environment-steps
+    frames_total = -(-frames_total // cfg.frames_per_batch) * cfg.frames_per_batch
+    collector = Collector(env, actor, frames_per_batch=cfg.frames_per_batch, total_frames=frames_total, device="cpu")
+    buffer = ReplayBuffer(storage=LazyTensorStorage(cfg.frames_per_batch), sampler=SamplerWithoutReplacement(),
+                          batch_size=cfg.minibatch_size)  # fmt: skip
+    t0 = time.time()
+    frames = episodes = 0
+    stopped_by_time = False
+    with (run / "progress.csv").open("w", newline="") as f:
+        out = csv.writer(f)
+        out.writerow(CURVE_COLUMNS)
+        for data in collector:
+            frames += data.numel()
+            _team_done(data, n)
+            with torch.no_grad():
+                loss.value_estimator(data, params=loss.critic_network_params,
+                                     target_params=loss.target_critic_network_params)  # fmt: skip
+            buffer.extend(data.reshape(-1))
+            parts: dict[str, list[float]] = {"loss_objective": [], "loss_critic": [], "loss_entropy": []}
+            for _ in range(cfg.epochs):
+                for _ in range(cfg.frames_per_batch // cfg.minibatch_size):
+                    vals = loss(buffer.sample())
+                    total = vals["loss_objective"] + vals["loss_critic"] + vals["loss_entropy"]
+                    total.backward()
+                    torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg.max_grad_norm)
+                    optim.step()
+                    optim.zero_grad()
+                    for k in parts:
+                        parts[k].append(float(vals[k]))
+            collector.update_policy_weights_()
+            eps = _drain_episodes(env)
+            episodes += len(eps)
+            means = {k: (float(np.mean([e[k] for e in eps])) if eps else math.nan) for k in CURVE_COLUMNS[3:7]}
+            row = [frames * n, round(time.time() - t0, 2), episodes, *means.values(),
+                   *(float(np.mean(v)) for v in parts.values())]  # fmt: skip
+            out.writerow(row)
+            f.flush()
+            if cfg.progress:
+                shown = (f"mean |e| {means['team_mean_position_error']:.3f} m  return {means['team_return']:.1f}"
+                         if eps else "no episode ended in this update")  # fmt: skip
+                print(f"{cfg.task} s{cfg.seed}: {frames * n:>9d} robot-steps  {row[1]:7.1f} s  episodes {episodes:5d}  "
+                      f"{shown}", flush=True)  # fmt: skip
+            if time.time() - t0 > cfg.time_budget_s:
+                stopped_by_time = frames < frames_total
+                break
+    collector.shutdown()
+    wall = time.time() - t0
+    _save_policy(run / f"policy{POLICY_SUFFIX}", actor, cfg, task, low, high)
+    summary = {"robot_steps": int(frames * n), "wall_s": round(wall, 1), "episodes": episodes,
+               "stopped_by_time_budget": bool(stopped_by_time), "backend": cfg.backend}  # fmt: skip
+    (run / "summary.json").write_text(json.dumps(summary, indent=2))
+    return run
+
+
+def _drain_episodes(env: Any) -> list[dict[str, float]]:
+    """The training episodes finished since the last call (batched backend; none recorded for PettingZoo)."""
+    eps = list(getattr(env, "finished_episodes", []))
+    if hasattr(env, "finished_episodes"):
+        env.finished_episodes.clear()
+    return eps
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m training.mappo",
+        description="Train MAPPO (TorchRL; shared actor, centralised critic on env.state()) on a task of the suite.",
+        formatter_class=DefaultsHelpFormatter,
+    )
+    docs = _field_docs()
+    for f in dataclasses.fields(MappoConfig):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=docs.get(f.name, ""))
+        else:
+            kind = {"int": int, "float": float, "str": str}[str(f.type)]
+            choices = BACKENDS if f.name == "backend" else None
+            p.add_argument(flag, type=kind, default=f.default, choices=choices, help=docs.get(f.name, ""))
+    return p
+
+
+def _field_docs() -> dict[str, str]:
+    """The ``#:`` comments of :class:`MappoConfig`'s fields (they become ``--help``)."""
+    import inspect
+
+    docs = {}
+    for line in inspect.getsource(MappoConfig).splitlines():
+        if "#:" in line and ":" in line.split("#:")[0]:
+            docs[line.split(":")[0].strip()] = line.split("#:", 1)[1].strip()
+    return docs
+
+
+def parse_args(argv: Sequence[str] | None = None) -> MappoConfig:
+    """The :class:`MappoConfig` of a command line (``argparse`` ``error:`` and exit 2 on a bad value)."""
+    p = _parser()
+    args = p.parse_args(argv)
+    try:
+        return MappoConfig(**vars(args))
+    except ValueError as exc:
+        p.error(str(exc))
+        raise  # unreachable: p.error exits
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    cfg = parse_args(argv)
+    try:
+        import torchrl  # noqa: F401
+    except ImportError as exc:
+        print(f"training.mappo needs the marl extra (pip install 'sync-formation-env[marl]'): {exc}", file=sys.stderr)
+        return 2
+    try:
+        run = train(cfg)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"policy: {run / ('policy' + POLICY_SUFFIX)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
