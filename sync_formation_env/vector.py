@@ -232,7 +232,10 @@ class BatchedEnv:
         obs = res.obs
         params, factors = self._robot_params, self._param_factors  # the finished episodes' (final info)
         lateral, slipping = self.engine.lateral_velocity, self.engine.slipping
-        self._final_state = self.engine.global_state() if ids.size else None
+        self._final_state = None
+        if ids.size:
+            with np.errstate(over="ignore", invalid="ignore"):  # a diverged state is clamped by global_state
+                self._final_state = self.engine.global_state()
         if ids.size:
             state = state.copy()  # the reset below overwrites the finished environments' rows in place
             lateral, slipping = lateral.copy(), slipping.copy()
