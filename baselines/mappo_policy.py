@@ -70,6 +70,7 @@ def build_actor(
     action_high: Any,
     hidden: int = 64,
     depth: int = 2,
+    init_scale: float = 1.0,
 ) -> Any:
     """The shared actor: a TorchRL ``ProbabilisticActor`` reading ``("robot", "observation")`` ``(..., N, 29)``.
 
@@ -80,6 +81,7 @@ def build_actor(
     :param action_high: upper corner ``(2,)``.
     :param hidden: units per hidden layer.
     :param depth: hidden layers.
+    :param init_scale: the Gaussian's standard deviation (before the tanh) when the network outputs zero.
     :returns: the actor; it writes ``("robot", "action")`` and ``("robot", "sample_log_prob")``.
     """
     import torch
@@ -93,7 +95,7 @@ def build_actor(
             n_agent_inputs=OBS_DIM, n_agent_outputs=4, n_agents=n_robots, centralized=False, share_params=True,
             depth=depth, num_cells=hidden, activation_class=nn.Tanh,
         ),
-        NormalParamExtractor(),
+        NormalParamExtractor(scale_mapping=f"biased_softplus_{float(init_scale)}"),
     )  # fmt: skip
     module = TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "loc"), (GROUP, "scale")])
     low = torch.as_tensor(np.asarray(action_low, dtype=np.float32))
@@ -158,7 +160,7 @@ class MappoPolicy:
         arch = payload["arch"]
         self.actor = build_actor(
             self.n_robots, np.zeros(OBS_DIM), np.ones(OBS_DIM), payload["action_low"], payload["action_high"],
-            hidden=arch["hidden"], depth=arch["depth"],
+            hidden=arch["hidden"], depth=arch["depth"], init_scale=arch.get("init_scale", 1.0),
         )  # fmt: skip
         self.actor.load_state_dict(payload["actor"])
         self.actor.eval()

@@ -50,7 +50,7 @@ TRAIN_SEED_OFFSET = 1_000_000
 BACKENDS = ("batched", "pettingzoo")
 CURVE_COLUMNS = ("robot_steps", "wall_s", "episodes", "team_return", "team_mean_position_error",
                  "team_mean_sync_error", "team_final_position_error", "loss_objective", "loss_critic",
-                 "loss_entropy")  # fmt: skip
+                 "loss_entropy", "kl_approx", "clip_fraction", "explained_variance", "action_scale")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -65,14 +65,16 @@ class MappoConfig:
     name: str = ""  #: run folder name (default: mappo_<task>_s<seed>)
     backend: str = "batched"  #: batched (TaskTorchRLEnv over the batched engine) or pettingzoo (PettingZooWrapper)
     num_envs: int = 64  #: environments stepped together (batched backend)
-    rollout_steps: int = 100  #: control steps per environment per update
+    rollout_steps: int = 200  #: control steps per environment per update
     epochs: int = 10  #: PPO epochs per update
     minibatch_size: int = 1600  #: environment-steps per minibatch (each holds all robots of that step)
     learning_rate: float = 3e-4  #: Adam step size
     gamma: float = 0.99  #: discount factor
     gae_lambda: float = 0.95  #: GAE lambda
     clip_epsilon: float = 0.2  #: PPO clip range
-    entropy_coef: float = 1e-4  #: entropy bonus weight
+    entropy_coef: float = 0.0  #: entropy bonus weight
+    reward_scale: float = 0.1  #: rewards are multiplied by this for the critic and advantages (values of order 10)
+    init_scale: float = 0.4  #: initial standard deviation of the actor's Gaussian (before the tanh squashing)
     max_grad_norm: float = 1.0  #: gradient clipping (L2 norm)
     hidden: int = 64  #: units per hidden layer (actor and critic)
     depth: int = 2  #: hidden layers (actor and critic)
@@ -92,7 +94,7 @@ class MappoConfig:
             lo = 0 if k == "seed" else 1
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise ValueError(f"{k} must be an integer >= {lo}, got {v!r}")
-        pos = ("time_budget_s", "learning_rate", "clip_epsilon", "max_grad_norm")
+        pos = ("time_budget_s", "learning_rate", "clip_epsilon", "max_grad_norm", "reward_scale", "init_scale")
         for k in pos:
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 and not math.isnan(v)):
@@ -271,7 +273,8 @@ def _save_policy(path: Path, actor: Any, cfg: MappoConfig, task: Task, low: np.n
         "format": "sync_formation_mappo", "version": FORMAT_VERSION, "task": task.id,
         "n_robots": task.config.n_robots, "action_interface": task.config.action_interface,
         "action_mode": task.config.action_mode, "action_low": [float(x) for x in low],
-        "action_high": [float(x) for x in high], "arch": {"hidden": cfg.hidden, "depth": cfg.depth},
+        "action_high": [float(x) for x in high],
+        "arch": {"hidden": cfg.hidden, "depth": cfg.depth, "init_scale": cfg.init_scale},
         "actor": actor.state_dict(),
     }  # fmt: skip
     torch.save(payload, path)
@@ -305,10 +308,11 @@ def train(cfg: MappoConfig) -> Path:
     obs_loc, obs_scale, st_loc, st_scale = _input_stats(env, cfg.norm_steps)
     spec = env.full_action_spec[GROUP, "action"]
     low, high = spec.space.low.reshape(-1, 2)[0].numpy(), spec.space.high.reshape(-1, 2)[0].numpy()
-    actor = build_actor(n, obs_loc, obs_scale, low, high, hidden=cfg.hidden, depth=cfg.depth)
+    actor = build_actor(n, obs_loc, obs_scale, low, high, hidden=cfg.hidden, depth=cfg.depth, init_scale=cfg.init_scale)
     critic = build_critic(n, st_loc, st_scale, hidden=cfg.hidden, depth=cfg.depth)
     loss = ClipPPOLoss(actor_network=actor, critic_network=critic, clip_epsilon=cfg.clip_epsilon,
-                       entropy_coeff=cfg.entropy_coef, normalize_advantage=False)  # fmt: skip
+                       entropy_coeff=cfg.entropy_coef, normalize_advantage=True,
+                       loss_critic_type="l2")  # fmt: skip
     loss.set_keys(reward=(GROUP, "reward"), action=(GROUP, "action"), value=(GROUP, "state_value"),
                   done=(GROUP, "done"), terminated=(GROUP, "terminated"),
                   sample_log_prob=(GROUP, "sample_log_prob"))  # fmt: skip
@@ -328,11 +332,12 @@ def train(cfg: MappoConfig) -> Path:
         for data in collector:
             frames += data.numel()
             _team_done(data, n)
+            data.set(("next", GROUP, "reward"), data.get(("next", GROUP, "reward")) * cfg.reward_scale)
             with torch.no_grad():
                 loss.value_estimator(data, params=loss.critic_network_params,
                                      target_params=loss.target_critic_network_params)  # fmt: skip
             buffer.extend(data.reshape(-1))
-            parts: dict[str, list[float]] = {"loss_objective": [], "loss_critic": [], "loss_entropy": []}
+            parts: dict[str, list[float]] = {k: [] for k in CURVE_COLUMNS[7:-1]}
             for _ in range(cfg.epochs):
                 for _ in range(cfg.frames_per_batch // cfg.minibatch_size):
                     vals = loss(buffer.sample())
@@ -342,18 +347,19 @@ def train(cfg: MappoConfig) -> Path:
                     optim.step()
                     optim.zero_grad()
                     for k in parts:
-                        parts[k].append(float(vals[k]))
+                        parts[k].append(float(vals[k].mean()))
             collector.update_policy_weights_()
             eps = _drain_episodes(env)
             episodes += len(eps)
             means = {k: (float(np.mean([e[k] for e in eps])) if eps else math.nan) for k in CURVE_COLUMNS[3:7]}
             row = [frames * n, round(time.time() - t0, 2), episodes, *means.values(),
-                   *(float(np.mean(v)) for v in parts.values())]  # fmt: skip
+                   *(float(np.mean(v)) for v in parts.values()), float(data.get((GROUP, "scale")).mean())]  # fmt: skip
             out.writerow(row)
             f.flush()
             if cfg.progress:
                 shown = (f"mean |e| {means['team_mean_position_error']:.3f} m  return {means['team_return']:.1f}"
                          if eps else "no episode ended in this update")  # fmt: skip
+                shown += f"  kl {row[-4]:.4f}  clip {row[-3]:.3f}  ev {row[-2]:.2f}  std {row[-1]:.3f}"
                 print(f"{cfg.task} s{cfg.seed}: {frames * n:>9d} robot-steps  {row[1]:7.1f} s  episodes {episodes:5d}  "
                       f"{shown}", flush=True)  # fmt: skip
             if time.time() - t0 > cfg.time_budget_s:
