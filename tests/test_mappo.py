@@ -150,3 +150,13 @@ def test_cli_rejects_bad_values(flags, message, capsys):
         main(flags)
     assert info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_shipped_seed0_policy_loads_and_tracks():
+    """The shipped seed-0 policy (docs/mappo.md) loads and evaluates; an untrained actor is metres off."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "models" / "mappo_paper" / "policy_s0.mappo"
+    res = evaluate_on_task(TASK, str(path), "validation", max_episodes=2)
+    assert len(res["episodes"]) == 2
+    assert res["summary"]["rms_position_error"]["mean"] < 0.2  # docs: 0.073 m over the 16 validation episodes
