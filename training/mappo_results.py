@@ -67,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Evaluate training.mappo runs on their task's test (and validation) episodes; write one JSON.",
         formatter_class=DefaultsHelpFormatter,
     )
-    p.add_argument("runs", nargs="+", help="run folders of training.mappo (one task)")
+    p.add_argument("runs", nargs="+", help="run folders of training.mappo, one task (required; default: none)")
     p.add_argument("--out", required=True, help="JSON file to write")
     p.add_argument("--references", nargs="*", default=["uncoupled", "synchronous", "velocity_tracking"],
                    help="analytic policies evaluated on the same episodes")  # fmt: skip
