@@ -21,6 +21,7 @@ import numpy as np
 
 from baselines.task_eval import evaluate_on_task
 from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env.tasks import make_task
 
 __all__ = ["METRICS", "collect", "main"]
 
@@ -37,6 +38,7 @@ def collect(runs: Sequence[str | Path], references: Sequence[str] = ()) -> dict[
 
     :param runs: run folders written by :func:`training.mappo.train` (same task).
     :param references: policy names evaluated on the same splits for context.
+    :returns: per-seed rows, their min/mean/max on test, the references, and the episode seeds used.
     :raises ValueError: a folder without ``policy.mappo``/``summary.json``/``config.json``, or runs of different tasks.
     """
     rows, tasks = [], set()
@@ -57,8 +59,9 @@ def collect(runs: Sequence[str | Path], references: Sequence[str] = ()) -> dict[
     refs = {p: {s: _means(evaluate_on_task(task, p, s)) for s in ("test", "validation")} for p in references}
     agg = {k: {"mean": float(np.mean([x["test"][k] for x in rows])), "min": float(min(x["test"][k] for x in rows)),
                "max": float(max(x["test"][k] for x in rows))} for k in METRICS}  # fmt: skip
+    t = make_task(task)
     return {"task": task, "learner": "mappo (torchrl)", "split": "test", "seeds": rows, "test_over_seeds": agg,
-            "references": refs}  # fmt: skip
+            "references": refs, "episode_seeds": {"test": list(t.test_seeds), "validation": list(t.validation_seeds)}}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:
