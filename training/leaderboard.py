@@ -273,7 +273,10 @@ def select_and_test(run_dir: str | Path, task_id: str, max_episodes: int | None 
         scores.append((steps, r["summary"]["rms_position_error"]["mean"], model, rms))
     steps, _, model, rms = min(scores, key=lambda s: (s[1], -s[0]))
     test = _evaluate_model(run_dir, model, rms, task_id, "test", max_episodes)
-    return {"robot_steps": steps, "validation": [(s[0], s[1]) for s in scores], "test": test}
+    out = {"robot_steps": steps, "validation": [(s[0], s[1]) for s in scores], "test": test}
+    if make_task(task_id).spec.procedural:  # the generalisation gap: the same model on the formations it trained on
+        out["train_formations"] = _evaluate_model(run_dir, model, rms, task_id, "train_formations", max_episodes)
+    return out
 
 
 def trial_configs(cell: Cell, out_dir: Path, base_policy: str) -> list[TrainConfig]:
@@ -336,6 +339,10 @@ def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str
                        wall_s=float(np.mean([r["wall_s"] for r in runs])),
                        train_robot_steps=int(np.mean([r.get("train_robot_steps", r["robot_steps"]) for r in runs])),
                        base_policy=runs[0].get("base_policy"))  # fmt: skip
+            if all("train_formations" in r for r in runs):
+                x = np.array([r["train_formations"]["summary"]["rms_position_error"]["mean"] for r in runs])
+                row["rms_position_error_train_formations"] = float(x.mean())
+                row["rms_position_error_train_formations_ci95"] = t_half_width(x)
             rows.append(row)
         for row in rows:
             if row["task"] == task_id:
