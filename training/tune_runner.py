@@ -251,7 +251,8 @@ def _init_ray(num_cpus: int | None, address: str | None) -> bool:
     if address is not None:
         ray.init(address=address, include_dashboard=False, log_to_driver=True)
     else:
-        ray.init(num_cpus=num_cpus, include_dashboard=False)
+        # "local": a new instance of our own, even when another Ray runs on this machine
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)
     return True
 
 
