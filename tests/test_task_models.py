@@ -39,3 +39,19 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
     run = train(cfg)
     with pytest.raises(ValueError, match="trained with velocity actions"):
         load_policy(str(run / "model.zip"), make_task("paper-torque-5ms-v0").config)
+
+
+def test_the_shipped_ippo_model_reproduces_its_recorded_validation_error():
+    """``models/ippo_paper_vel`` is the leaderboard's seed-0 IPPO checkpoint chosen on validation; loaded by
+    path it must give the validation RMS position error recorded when it was chosen."""
+    import json
+    from pathlib import Path
+
+    from baselines.task_eval import evaluate_on_task
+
+    d = Path(__file__).resolve().parent.parent / "models" / "ippo_paper_vel"
+    rec = json.loads((d / "summary.json").read_text())
+    kept = dict(map(tuple, rec["validation_rms_position_error_by_checkpoint"]))[rec["kept_checkpoint_robot_steps"]]
+    got = evaluate_on_task(rec["task"], str(d / "model.zip"), "validation")
+    assert got["summary"]["rms_position_error"]["mean"] == pytest.approx(kept, rel=1e-3)
+    assert got["summary"]["terminated"]["mean"] == 0.0
