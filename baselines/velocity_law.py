@@ -19,11 +19,11 @@ evaluation seed. Commands are normalised by the velocity limits and clipped to t
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from sync_formation_env._validate import check_positive
 from sync_formation_env.config import EnvConfig
 from sync_formation_env.observation import OBS_INDEX
 
@@ -52,9 +52,7 @@ class VelocityLawGains:
 
     def __post_init__(self) -> None:
         for name in ("k_v", "k_w", "lookahead", "soft_distance"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"VelocityLawGains.{name} must be finite and > 0, got {v!r}")
+            check_positive(f"VelocityLawGains.{name}", getattr(self, name))
 
 
 class VelocityTrackingPolicy:

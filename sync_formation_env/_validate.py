@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["check_range_pair", "check_nonneg", "check_int_nonneg", "check_probability"]
+__all__ = ["check_range_pair", "check_nonneg", "check_positive", "check_int_nonneg", "check_probability"]
 
 
 def _is_real(value: object) -> bool:
@@ -15,6 +15,12 @@ def check_nonneg(name: str, value: object) -> None:
     """``value`` must be a finite real number >= 0."""
     if not (_is_real(value) and math.isfinite(value) and value >= 0):  # type: ignore[arg-type]
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+def check_positive(name: str, value: object) -> None:
+    """``value`` must be a finite real number > 0."""
+    if not (_is_real(value) and math.isfinite(value) and value > 0):  # type: ignore[arg-type]
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
 
 
 def check_int_nonneg(name: str, value: object, upper: int) -> None:

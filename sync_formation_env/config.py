@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from ._validate import check_positive
 from .actuators import ActuatorSpec
 from .disturbances import Disturbance, check_disturbances
 from .dynamics import INTEGRATORS
@@ -79,9 +80,7 @@ class RewardWeights:
         for name in ("position", "sync", "effort", "far_field"):
             _check_nonneg(f"reward.{name}", getattr(self, name))
         for name in ("effort_reference_torque", "position_scale", "sync_scale"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"reward.{name} must be finite and > 0, got {v!r}")
+            check_positive(f"reward.{name}", getattr(self, name))
         if self.kind not in REWARD_KINDS:
             raise ValueError(f"reward.kind must be one of {REWARD_KINDS}, got {self.kind!r}")
         if not isinstance(self.termination_penalty, bool):

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._validate import check_positive
 from .dynamics import OMEGA, V
 from .params import PhysicalParams, RobotParams
 
@@ -53,12 +54,9 @@ class VelocityLoopSpec:
 
     def __post_init__(self) -> None:
         for name in ("max_speed", "bandwidth"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"velocity_loop.{name} must be finite and > 0, got {v!r}")
-        w = self.max_yaw_rate
-        if w is not None and (isinstance(w, bool) or not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0)):
-            raise ValueError(f"velocity_loop.max_yaw_rate must be finite and > 0 (or None), got {w!r}")
+            check_positive(f"velocity_loop.{name}", getattr(self, name))
+        if self.max_yaw_rate is not None:
+            check_positive("velocity_loop.max_yaw_rate (or None)", self.max_yaw_rate)
 
     def limits(self, robot: RobotParams) -> tuple[float, float]:
         """``(v_max [m/s], ω_max [rad/s])`` for ``robot``."""
