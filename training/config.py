@@ -63,6 +63,12 @@ class TrainConfig:
         "initial log std of the Gaussian policy, in action units (default: -1 residual, i.e. alpha*0.37 of the "
         "torque limit; -3 from scratch, 0.05 of it: noise scaled to the plant, see the README)",
     )
+    sde_sample_freq: int = _f(
+        0,
+        "PPO: 0 draws independent Gaussian noise every control step; k >= 1 uses generalised state-dependent "
+        "exploration (gSDE) whose noise matrix is redrawn every k control steps, so the exploration is not "
+        "averaged away by a plant that integrates the torque (initial noise scaled to --log-std-init)",
+    )
     n_steps: int = _f(128, "PPO: steps per slot per rollout")
     batch_size: int = _f(2048, "PPO: minibatch size; SAC: batch size")
     n_epochs: int = _f(5, "PPO: epochs per rollout")
@@ -93,7 +99,9 @@ class TrainConfig:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{k} must be an integer >= 1, got {v!r}")
-        for k in ("seed", "learning_starts", "checkpoint_every"):
+        if self.sde_sample_freq and self.algo != "ppo":
+            raise ValueError(f"sde_sample_freq (gSDE) is a PPO option; algo is {self.algo!r}")
+        for k in ("seed", "learning_starts", "checkpoint_every", "sde_sample_freq"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"{k} must be an integer >= 0, got {v!r}")

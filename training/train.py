@@ -48,6 +48,7 @@ __all__ = [
     "CURVE_KEYS",
     "seed_training_env",
     "ActorWarmupSAC",
+    "calibrate_gsde_noise",
     "main",
 ]
 
@@ -126,9 +127,11 @@ def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
             gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
             target_kl=None if math.isinf(cfg.target_kl) else cfg.target_kl,
             policy_kwargs=dict(net_arch=dict(pi=list(cfg.net_arch), vf=list(cfg.net_arch)), log_std_init=cfg.log_std_init),
-            **common,
+            use_sde=cfg.sde_sample_freq > 0, sde_sample_freq=cfg.sde_sample_freq or -1, **common,
         )  # fmt: skip
         last = model.policy.action_net
+        if cfg.sde_sample_freq:
+            calibrate_gsde_noise(model.policy, cfg.log_std_init)
     else:
         model = ActorWarmupSAC(
             "MlpPolicy", venv, buffer_size=cfg.buffer_size, learning_starts=cfg.learning_starts,
@@ -143,6 +146,23 @@ def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
         last.weight.zero_()  # (scratch: a non-zero initial mean is a constant torque, which the plant integrates twice)
         last.bias.zero_()
     return model
+
+
+def calibrate_gsde_noise(policy: Any, log_std_init: float, n_samples: int = 4096) -> None:
+    """Scale a gSDE policy's noise so that its initial action noise has std ``exp(log_std_init)``.
+
+    gSDE's noise is ``φ(s)ᵀ W`` with ``W ~ N(0, exp(log_std)²)`` per latent feature, so its size per
+    action is ``exp(log_std) · ‖φ(s)‖``, not ``exp(log_std)``. This shifts ``log_std`` by
+    ``−log √E‖φ(s)‖²``, the mean taken over standard-normal observations (what VecNormalize feeds the
+    policy), so ``--log-std-init`` means the same noise in action units with and without gSDE.
+    """
+    g = torch.Generator().manual_seed(0)
+    obs = torch.randn(n_samples, *policy.observation_space.shape, generator=g)
+    with torch.no_grad():
+        latent_pi = policy.mlp_extractor.forward_actor(policy.extract_features(obs, policy.pi_features_extractor))
+        mean_sq = float(latent_pi.pow(2).sum(dim=1).mean())
+        policy.log_std.fill_(log_std_init - 0.5 * math.log(max(mean_sq, 1e-12)))
+    policy.reset_noise()  # the exploration matrix drawn at construction used the uncalibrated log_std
 
 
 class TrainingMonitor(BaseCallback):
