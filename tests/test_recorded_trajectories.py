@@ -1,0 +1,188 @@
+"""Recorded trajectories: the environment reproduces them bit for bit.
+
+Each configuration of :data:`CASES` (every robustness option, both integrators, a frame skip, the
+velocity interface, both reward kinds, ``B = 1`` and ``B > 1``, the PettingZoo face, the synchronous
+controller in the loop) is run for a fixed number of steps with fixed actions, and every array it
+returns — observations, rewards, end flags, the numeric infos and the physical state — is compared with
+its exact bytes (sha256, with shape and dtype) against the recording in
+``tests/data/recorded_trajectories.json``; a mismatch names each array that changed and its sum then and
+now. ``--record --arrays DIR`` also writes the arrays themselves (``.npz``) for a step-by-step diff. A refactor that
+keeps behaviour must keep these; a change that alters behaviour on purpose records them again with
+
+    python tests/test_recorded_trajectories.py --record
+
+and says why in its commit (a task's behaviour changing also needs a new task version: ``test_tasks.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sync_formation_env.actuators import ActuatorSpec
+from sync_formation_env.config import EnvConfig, RewardWeights
+from sync_formation_env.disturbances import Disturbance
+from sync_formation_env.scenarios import make_config
+from sync_formation_env.sensing import SensingSpec
+
+DATA = Path(__file__).resolve().parent / "data" / "recorded_trajectories.json"
+#: infos compared (numeric arrays of the batched face); ``episode`` and ``final_observation`` are covered by
+#: the rewards and observations
+INFO_FIELDS = ("pose", "velocity", "wheel_torque", "position_error", "sync_error", "desired_position",
+               "lagrange_multipliers", "reward_position", "reward_sync", "reward_effort", "lateral_velocity",
+               "slipping", "robot_params", "param_factors", "time", "termination_reason", "reset_mask")  # fmt: skip
+
+_PUSHES = (
+    Disturbance(kind="impulse", start=0.1, force=(0.0, 4000.0), robots=(0,)),
+    Disturbance(kind="step", start=0.2, force=(60.0, 0.0), duration=0.2, robots=(2,)),
+    Disturbance(kind="periodic", start=0.05, torque=20.0, duration=1.0, period=0.1, robots=(1,)),
+)
+
+
+def _cfg(base: str = "paper", **kw) -> Callable[[], EnvConfig]:
+    return lambda: EnvConfig.from_kwargs(make_config(base), **kw)
+
+
+#: name -> (config factory, number of environments, steps, actions: "random" | "synchronous" | "parallel")
+CASES: dict[str, tuple[Callable[[], EnvConfig], int, int, str]] = {
+    "paper_rk4_B1": (_cfg(), 1, 120, "random"),
+    "paper_rk4_B3_synchronous": (_cfg(), 3, 120, "synchronous"),
+    "paper_euler_B2": (_cfg(integrator="euler"), 2, 120, "random"),
+    "paper_frame_skip10_B2": (_cfg(frame_skip=10), 2, 40, "random"),
+    "paper_velocity_50ms_B2": (_cfg(action_interface="velocity", frame_skip=10), 2, 40, "random"),
+    "paper_quadratic_reward_B2": (_cfg(reward=RewardWeights()), 2, 120, "random"),
+    "mismatch_randomization_B3": (_cfg("mismatch"), 3, 120, "synchronous"),
+    "noisy_sensing_messages_B3": (_cfg("noisy"), 3, 120, "synchronous"),
+    "slippery_slip_pushes_B2": (_cfg("slippery", disturbances=_PUSHES), 2, 120, "random"),
+    "actuator_lag_delay_B2": (_cfg(actuators=ActuatorSpec(motor_time_constant=0.02, control_delay=3)), 2, 120,
+                              "synchronous"),  # fmt: skip
+    "all_options_B4_autoreset": (
+        _cfg("slippery", disturbances=_PUSHES, actuators=ActuatorSpec(motor_time_constant=0.01, control_delay=2),
+             sensing=SensingSpec(position_noise=0.01, heading_noise=0.01, speed_noise=0.02, yaw_rate_noise=0.02,
+                                 message_delay=2, message_drop_prob=0.3),
+             randomization=make_config("mismatch").randomization, max_position_error=0.3),
+        4, 160, "random",
+    ),  # fmt: skip
+    "noisy_parallel_env": (_cfg("noisy"), 1, 120, "parallel"),  # built by scenario name
+}
+SEED = 17
+
+
+def _batched(name: str) -> dict[str, np.ndarray]:
+    from baselines import make_policy
+    from sync_formation_env.vector import BatchedEnv
+
+    factory, b, steps, actions = CASES[name]
+    cfg = factory()
+    env = BatchedEnv(b, cfg)
+    obs, info = env.reset(seed=[SEED + k for k in range(b)])
+    rng = np.random.default_rng(SEED)
+    policy = make_policy("synchronous", cfg) if actions == "synchronous" else None
+    if policy is not None:
+        policy.reset(b)
+    rec: dict[str, list[np.ndarray]] = {"obs": [obs], "state": [env.state()]}
+    for _ in range(steps):
+        if policy is None:
+            a = rng.uniform(-1, 1, (b, cfg.n_robots, 2)).astype(np.float32)
+        else:
+            a = policy(obs)
+        obs, rew, term, trunc, info = env.step(a)
+        for key, val in (("obs", obs), ("reward", rew), ("terminated", term), ("truncated", trunc),
+                         ("state", env.state()), *((k, info[k]) for k in INFO_FIELDS)):  # fmt: skip
+            rec.setdefault(key, []).append(np.asarray(val))
+    return {k: np.stack(v) for k, v in rec.items()}
+
+
+def _parallel(name: str) -> dict[str, np.ndarray]:
+    from sync_formation_env import parallel_env
+
+    factory, _, steps, _ = CASES[name]
+    env = parallel_env(scenario="noisy")
+    obs, _ = env.reset(seed=SEED)
+    rng = np.random.default_rng(SEED)
+    rec: dict[str, list[np.ndarray]] = {"obs": [np.stack([obs[a] for a in env.possible_agents])]}
+    for _ in range(steps):
+        act = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents}
+        obs, rew, term, trunc, infos = env.step(act)
+        agents = env.possible_agents
+        rec["obs"].append(np.stack([obs[a] for a in agents]))
+        rec.setdefault("reward", []).append(np.array([rew[a] for a in agents]))
+        rec.setdefault("end", []).append(np.array([[term[a], trunc[a]] for a in agents]))
+        for k in ("position_error", "sync_error", "wheel_torque", "pose"):
+            rec.setdefault(k, []).append(np.stack([np.asarray(infos[a][k]) for a in agents]))
+        if not env.agents:
+            break
+    return {k: np.stack(v) for k, v in rec.items()}
+
+
+def record_case(name: str) -> dict[str, np.ndarray]:
+    """The arrays of one case, as recorded."""
+    return _parallel(name) if CASES[name][3] == "parallel" else _batched(name)
+
+
+def digest(a: np.ndarray) -> dict[str, object]:
+    """What is recorded of one array: its exact bytes (sha256), shape, dtype and (for a readable diff) sum."""
+    a = np.ascontiguousarray(a)
+    total = float(np.nansum(a.astype(np.float64))) if a.dtype.kind in "fbiu" else 0.0
+    return {"sha256": hashlib.sha256(a.tobytes()).hexdigest(), "shape": list(a.shape), "dtype": a.dtype.str,
+            "sum": total}  # fmt: skip
+
+
+def _recorded() -> dict[str, dict[str, dict[str, object]]]:
+    if not DATA.is_file():
+        pytest.fail(f"{DATA.name} is missing: run `python tests/test_recorded_trajectories.py --record`")
+    return json.loads(DATA.read_text())
+
+
+def test_there_are_enough_cases_and_each_is_recorded():
+    assert len(CASES) >= 10
+    assert set(_recorded()) == set(CASES)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_recorded_trajectory_is_reproduced_bit_for_bit(name):
+    want = _recorded()[name]
+    now = {k: digest(v) for k, v in record_case(name).items()}
+    assert set(now) == set(want), f"{name}: arrays {sorted(now)} vs recorded {sorted(want)}"
+    changed = [f"{k} (sum {want[k]['sum']!r} -> {now[k]['sum']!r}, shape {want[k]['shape']} -> {now[k]['shape']})"
+               for k in sorted(want) if now[k]["sha256"] != want[k]["sha256"] or now[k]["dtype"] != want[k]["dtype"]]  # fmt: skip
+    assert not changed, f"{name}: not reproduced bit for bit: " + "; ".join(changed)
+
+
+def test_the_cases_exercise_what_they_name():
+    slip = record_case("slippery_slip_pushes_B2")
+    assert np.any(slip["slipping"]), "the slip case never slips"
+    every = record_case("all_options_B4_autoreset")
+    assert np.any(every["reset_mask"][:-1]), "the auto-reset case never resets"
+    assert record_case("paper_rk4_B1")["obs"].shape[1] == 1
+    assert not math.isclose(float(np.ptp(record_case("mismatch_randomization_B3")["param_factors"])), 0.0)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description="Record the trajectories that the test reproduces.")
+    p.add_argument("--record", action="store_true", help=f"write tests/data/{DATA.name}")
+    p.add_argument("--arrays", default="", help="also write each case's arrays to <ARRAYS>/<case>.npz")
+    args = p.parse_args(argv)
+    if not args.record:
+        p.error("pass --record to write the recording")
+    DATA.parent.mkdir(exist_ok=True)
+    out: dict[str, dict[str, dict[str, object]]] = {}
+    for name in CASES:
+        arrays = record_case(name)
+        out[name] = {k: digest(v) for k, v in arrays.items()}
+        if args.arrays:
+            Path(args.arrays).mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(Path(args.arrays) / f"{name}.npz", **arrays)
+    DATA.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    print(f"tests/data/{DATA.name}: {len(CASES)} cases")
+
+
+if __name__ == "__main__":
+    main()
