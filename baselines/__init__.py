@@ -40,6 +40,9 @@ __all__ = [
     "register_policy_loader", "POLICY_LOADERS",
 ]  # fmt: skip
 
+#: marks this package as the sync-formation-env one (:mod:`sync_formation_env.companions`)
+__distribution__ = "sync-formation-env"
+
 DEFAULT_REALISATION = "heading_scaled"
 DEFAULT_GAINS = "default"
 

@@ -1,0 +1,76 @@
+"""The project's companion packages ``baselines`` and ``training``, and a clear error when another shadows them.
+
+The distribution installs three top-level packages: ``sync_formation_env`` (a distinct name) and the
+companions ``baselines`` (analytic controllers, evaluation) and ``training`` (RL training). Their names
+are common: OpenAI's ``baselines`` distribution uses the first, and many projects have a folder named
+``training``. Python imports the first one it finds on ``sys.path`` — with ``python -m`` or
+``python -c`` the current folder comes first — so a foreign package can stand in for ours. Each
+companion carries ``__distribution__ = "sync-formation-env"``; :func:`check_companion` imports one and
+raises :class:`ImportError` naming the file that was found instead.
+
+The console scripts (``sync-formation-evaluate``, ``sync-formation-train``, …) start here: they check
+the companions, then run the command. A console script does not put the current folder on
+``sys.path``, so it runs this project's command even from a folder that holds a ``training/`` of its
+own, where ``python -m training.train`` would run that folder's module.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from types import ModuleType
+
+__all__ = ["DISTRIBUTION", "COMPANIONS", "check_companion", "evaluate", "train", "experiment", "tune"]
+
+DISTRIBUTION = "sync-formation-env"
+COMPANIONS = ("baselines", "training")
+
+
+def check_companion(name: str) -> ModuleType:
+    """Import the companion package ``name`` and check that it is this distribution's.
+
+    :raises ValueError: ``name`` is not a companion package.
+    :raises ImportError: the package found under that name belongs to something else, with where it lives.
+    """
+    if name not in COMPANIONS:
+        raise ValueError(f"companion package must be one of {COMPANIONS}, got {name!r}")
+    module = importlib.import_module(name)
+    if getattr(module, "__distribution__", None) != DISTRIBUTION:
+        where = getattr(module, "__file__", None) or ", ".join(getattr(module, "__path__", [])) or "an unknown place"
+        raise ImportError(
+            f"the package {name!r} imported from {where} is not the one of {DISTRIBUTION}: another package or a "
+            f"folder named {name!r} earlier on sys.path shadows it (e.g. OpenAI's 'baselines' distribution, or a "
+            f"'{name}/' folder in the current directory). Run the console scripts (sync-formation-evaluate, "
+            f"sync-formation-train, ...), which do not search the current directory, run from another folder, or "
+            f"uninstall the other distribution."
+        )
+    return module
+
+
+def _run(companion: str, module: str, argv: list[str] | None) -> None:
+    for name in COMPANIONS if companion == "training" else (companion,):
+        try:
+            check_companion(name)
+        except ImportError as exc:
+            sys.exit(f"error: {exc}")
+    importlib.import_module(module).main(argv)
+
+
+def evaluate(argv: list[str] | None = None) -> None:
+    """``sync-formation-evaluate``: ``python -m baselines.evaluate``, after checking the companions."""
+    _run("baselines", "baselines.evaluate", argv)
+
+
+def train(argv: list[str] | None = None) -> None:
+    """``sync-formation-train``: ``python -m training.train``, after checking the companions."""
+    _run("training", "training.train", argv)
+
+
+def experiment(argv: list[str] | None = None) -> None:
+    """``sync-formation-experiment``: ``python -m training.experiment``, after checking the companions."""
+    _run("training", "training.experiment", argv)
+
+
+def tune(argv: list[str] | None = None) -> None:
+    """``sync-formation-tune``: ``python -m training.tune_runner``, after checking the companions."""
+    _run("training", "training.tune_runner", argv)
