@@ -432,13 +432,15 @@ def run_sweep(
     minimised; with ``scheduler="asha"`` a trial reports it every ``base.evaluation.every`` robot-steps
     and poor trials stop early (their run folder then has no ``model.zip``).
 
+    ``name``, ``storage_path``, ``num_cpus``, ``address``, ``cpus_per_trial``, ``resume``, ``verbose``: as
+    :func:`run_trials`.
+
     :param base: the trial that sampled values replace fields of (each run is named ``<name>_<trial id>``).
     :param space: the search space, from :func:`parse_space`.
     :param num_samples: configurations sampled (each ``grid`` value is crossed with them).
     :param scheduler: ``asha`` (early stopping) or ``fifo`` (every trial runs to the end).
     :param grace_period: ASHA: robot-steps before a trial may be stopped (default: ``evaluation.every``).
     :param reduction_factor: ASHA: the fraction 1/reduction_factor of trials promoted at each rung.
-    :param name, storage_path, num_cpus, address, cpus_per_trial, resume, verbose: as :func:`run_trials`.
     :returns: one row per trial: the sampled values, robot-steps reached and the last evaluation.
     """
     require_ray()
@@ -474,7 +476,8 @@ def grid_trials(scenarios: Sequence[str], modes: Sequence[str], seeds: Sequence[
                 train_args: Sequence[str] = (), evaluation: EvalSpec | None = None) -> list[Trial]:  # fmt: skip
     """The trials of a scenario × mode × seed grid (run names ``<algo>_<mode>_<scenario>_s<seed>``).
 
-    :param scenarios, modes, seeds: the grid's axes.
+    ``scenarios``, ``modes``, ``seeds``: the grid's axes.
+
     :param algo: learning algorithm.
     :param out_dir: folder of the runs.
     :param train_args: further ``training.train`` flags, applied to every trial.
