@@ -1,0 +1,54 @@
+site_name: sync_formation_env
+site_description: PettingZoo benchmark of differential-drive robots keeping a time-varying formation, with the synchronous controller as baseline
+docs_dir: docs
+theme:
+  name: material
+  features:
+    - content.code.copy
+    - navigation.sections
+nav:
+  - Home: index.md
+  - Environment: environment.md
+  - Tasks: tasks.md
+  - Baseline: baseline.md
+  - Synchronisation study: synchronisation.md
+  - Vectorised training API: vectorised.md
+  - Performance: performance.md
+  - Reinforcement learning: rl.md
+  - Leaderboard: leaderboard.md
+  - MAPPO: mappo.md
+  - Command-line scripts: cli.md
+  - Development: development.md
+  - API reference: api.md
+  - Results:
+      - Leaderboard table: results/leaderboard.md
+      - "Residual experiment (a)": results/residual_experiment.md
+      - "Residual experiment (b), held 10 steps": results/residual_experiment_hold10.md
+      - "Residual experiment (c), held 10 steps, 20 M": results/residual_experiment_hold10_20M.md
+      - "Re-run of (b) through Tune": results/residual_experiment_hold10_tune_rerun.md
+      - Shipped model on unseen seeds: results/shipped_model_unseen_seeds.md
+      - Synchronisation study summary: results/sync_study/summary.md
+markdown_extensions:
+  - tables
+  - toc:
+      permalink: true
+  - admonition
+  - pymdownx.highlight
+  - pymdownx.superfences
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: sphinx
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            filters: ["!^_"]
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
