@@ -1,20 +1,30 @@
-"""Every command in the README's code blocks works: each is run in a temporary folder, as a user would.
+"""Every command in the code blocks of the README and of the documentation pages works: each is run in a
+temporary folder, as a user would.
 
-The commands are read from the README itself, so a command added later is run too:
+The commands are read from the files themselves (:data:`PAGES`: ``README.md``, then every ``docs/*.md``
+but :data:`NOT_SCANNED`), so a command added later is run too:
 
 * every logical command of a ``bash`` block (``\\`` continuations and multi-line quotes joined; ``&&`` chains
-  split) and every ``python`` block (run as a script) is one test, named by its README line;
+  split) and every ``python`` block (run as a script) is one test, named by its file and line;
+* a command (or python block) already shown in an earlier file is skipped there with the place where it
+  runs (the README first), so a command repeated on a page runs once;
 * a command whose trailing comment starts with ``# slow`` (e.g. ``# slow: takes minutes``) is skipped
   with that comment as the reason, and so is a ``python`` block containing such a comment;
   ``training.train`` is the one exception: marked slow, it runs with a smoke budget of 512 robot-steps
-  (:data:`SMOKE_FLAGS`), so that the evaluation of its ``model.zip`` that follows in the README has a model;
+  (:data:`SMOKE_FLAGS`), so that the evaluation of its ``model.zip`` that follows it in its code block has a model;
 * ``pip install …`` (changes the environment: CI installs from a clean clone) and ``python -m pytest …``
   (this suite) are skipped with that reason; every other command runs;
 * a command must exit with 0 and write the files it is documented to write (:func:`_expected_files`);
   commands of one code block run in order in one folder (a later one may use an earlier one's output).
 
 The temporary folder holds links to the checkout's data folders (``models``, ``docs``) so that paths in the
-README resolve as from a clone; the project's code is imported from the checkout (``PYTHONPATH``).
+README and the pages resolve as from a clone; the project's code is imported from the checkout (``PYTHONPATH``).
+
+Not scanned (:data:`NOT_SCANNED`): ``docs/tasks.md``, ``docs/leaderboard.md``, ``docs/mappo.md`` and
+``docs/synchronisation.md``, pages written for their own subject whose commands are long runs (MAPPO
+trainings, the synchronisation study and its sweeps, minutes each) documented with their cost, and the
+generated tables under ``docs/results/``; their subjects have their own tests (``test_tasks.py``,
+``test_leaderboard.py``, ``test_mappo.py``, ``test_sync_study.py``).
 """
 
 from __future__ import annotations
@@ -24,7 +34,7 @@ import re
 import shlex
 import subprocess
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pytest
@@ -33,6 +43,13 @@ from sync_formation_env import INFO_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+#: pages that are not scanned for commands (see the module docstring)
+NOT_SCANNED = ("docs/tasks.md", "docs/leaderboard.md", "docs/mappo.md", "docs/synchronisation.md")
+#: the files whose code blocks are run, the README first
+PAGES = (
+    README,
+    *(p for p in sorted((ROOT / "docs").glob("*.md")) if p.relative_to(ROOT).as_posix() not in NOT_SCANNED),
+)
 SLOW = re.compile(r"#\s*slow\b[:,]?\s*(.*)$")
 #: the smoke budget that stands in for a slow ``training.train`` run (so the commands after it have a model)
 SMOKE_FLAGS = ("--total-timesteps", "512", "--num-envs", "2", "--n-steps", "32", "--batch-size", "64",
@@ -43,18 +60,20 @@ TIMEOUT_S = 300
 
 @dataclass(frozen=True)
 class Command:
-    line: int  #: README line where the command (or python block) starts
+    file: str  #: the file (relative to the checkout) whose code block holds the command
+    line: int  #: line where the command (or python block) starts
     block: int  #: index of its code block
     lang: str  #: "bash" or "python"
     text: str  #: the command as written (or the python block's code)
     slow: str | None  #: the reason after "# slow", if marked
+    same_as: str | None = None  #: ``file:line`` of the same command in an earlier file (it runs there)
 
     @property
     def id(self) -> str:
         if self.lang != "bash":
-            return f"README.md:{self.line} python block"
+            return f"{self.file}:{self.line} python block"
         flat = " ".join(self.text.split())
-        return f"README.md:{self.line} " + (flat if len(flat) <= 90 else f"{flat[:55]} ... {flat[-30:]}")
+        return f"{self.file}:{self.line} " + (flat if len(flat) <= 90 else f"{flat[:55]} ... {flat[-30:]}")
 
 
 def _blocks(text: str) -> list[tuple[int, str, list[str]]]:
@@ -93,11 +112,25 @@ def _trailing_comment(text: str) -> str:
 
 
 def readme_commands() -> list[Command]:
+    """The commands of every file of :data:`PAGES`, in order; repeats marked with :attr:`Command.same_as`."""
     cmds: list[Command] = []
-    for b, (start, lang, body) in enumerate(_blocks(README.read_text(encoding="utf-8"))):
+    for page in PAGES:
+        cmds += _page_commands(page)
+    first: dict[tuple[str, str], Command] = {}
+    for k, c in enumerate(cmds):
+        seen = first.setdefault((c.lang, c.text), c)
+        if seen is not c and seen.file != c.file:
+            cmds[k] = replace(c, same_as=f"{seen.file}:{seen.line}")
+    return cmds
+
+
+def _page_commands(page: Path) -> list[Command]:
+    name = page.relative_to(ROOT).as_posix()
+    cmds: list[Command] = []
+    for b, (start, lang, body) in enumerate(_blocks(page.read_text(encoding="utf-8"))):
         if lang == "python":
             slow = next((m.group(1) or "marked slow" for ln in body if (m := SLOW.search(ln))), None)
-            cmds.append(Command(start, b, lang, "\n".join(body), slow))
+            cmds.append(Command(name, start, b, lang, "\n".join(body), slow))
             continue
         if lang not in ("bash", "sh", "shell", "console"):
             continue
@@ -113,9 +146,9 @@ def readme_commands() -> list[Command]:
                 first = start + k - len(buf) + 1
                 parts = _segments(text)
                 for argv in parts:  # a chain `a && b` gives one test per part, so none is skipped unseen
-                    cmds.append(Command(first, b, "bash", text if len(parts) == 1 else shlex.join(argv), slow))
+                    cmds.append(Command(name, first, b, "bash", text if len(parts) == 1 else shlex.join(argv), slow))
                 buf = []
-        assert not buf, f"README.md:{start}: unterminated command {buf}"
+        assert not buf, f"{name}:{start}: unterminated command {buf}"
     return cmds
 
 
@@ -128,7 +161,7 @@ def _segments(text: str) -> list[list[str]]:
         if tok == "&&":
             parts.append([])
         elif tok in (";", "|", "||", "&"):
-            raise AssertionError(f"the README test runs '&&' chains only, not {tok!r}: {text!r}")
+            raise AssertionError(f"the command test runs '&&' chains only, not {tok!r}: {text!r}")
         else:
             parts[-1].append(tok)
     return [p for p in parts if p]
@@ -153,7 +186,7 @@ def _flag(argv: list[str], name: str, default: str | None = None) -> list[str] |
 
 
 def _expected_files(argv: list[str], cwd: Path) -> list[Path]:
-    """What a command is documented to write (README and the scripts' docstrings), relative to ``cwd``."""
+    """What a command is documented to write (README, pages and the scripts' docstrings), relative to ``cwd``."""
     mod, args = _module(argv), argv[3:]
     if "--help" in args or "-h" in args:
         return []
@@ -178,16 +211,17 @@ def _expected_files(argv: list[str], cwd: Path) -> list[Path]:
     return [cwd / out[0]] if out else []
 
 
-_FOLDERS: dict[int, Path] = {}
+_FOLDERS: dict[tuple[str, int], Path] = {}
 
 
-def _folder(block: int, factory: pytest.TempPathFactory) -> Path:
-    if block not in _FOLDERS:
-        d = factory.mktemp(f"readme_block{block}")
+def _folder(cmd: Command, factory: pytest.TempPathFactory) -> Path:
+    key = (cmd.file, cmd.block)
+    if key not in _FOLDERS:
+        d = factory.mktemp(f"{Path(cmd.file).stem}_block{cmd.block}")
         for name in DATA_LINKS:
             (d / name).symlink_to(ROOT / name, target_is_directory=True)
-        _FOLDERS[block] = d
-    return _FOLDERS[block]
+        _FOLDERS[key] = d
+    return _FOLDERS[key]
 
 
 def _env() -> dict[str, str]:
@@ -219,7 +253,7 @@ def _plan(cmd: Command) -> tuple[str, list[str]] | str:
     if cmd.slow is None:
         return cmd.text, argv
     if mod != "training.train":
-        return f"marked '# slow' in the README: {cmd.slow}"
+        return f"marked '# slow' in {cmd.file}: {cmd.slow}"
     argv = argv + list(SMOKE_FLAGS)
     return shlex.join(argv), argv
 
@@ -229,32 +263,38 @@ _DONE: set[Command] = set()
 
 def _execute(cmd: Command, text: str, argv: list[str], cwd: Path) -> None:
     proc = _run(text, cwd)
-    assert proc.returncode == 0, f"README.md:{cmd.line}: {text}\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
+    assert proc.returncode == 0, f"{cmd.file}:{cmd.line}: {text}\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
     if "--help" in argv:
         assert proc.stdout.startswith("usage:"), proc.stdout[:200]
     for f in _expected_files(argv, cwd):
-        assert f.is_file() and f.stat().st_size > 0, f"README.md:{cmd.line}: {text} did not write {f}"
+        assert f.is_file() and f.stat().st_size > 0, f"{cmd.file}:{cmd.line}: {text} did not write {f}"
     _DONE.add(cmd)
 
 
 @pytest.mark.parametrize("cmd", COMMANDS, ids=[c.id for c in COMMANDS])
 def test_readme_command(cmd: Command, tmp_path_factory: pytest.TempPathFactory) -> None:
-    cwd = _folder(cmd.block, tmp_path_factory)
+    if cmd.same_as is not None:
+        pytest.skip(f"the same command as {cmd.same_as}, which runs it")
+    cwd = _folder(cmd, tmp_path_factory)
     if cmd.lang == "python":
         if cmd.slow is not None:
-            pytest.skip(f"marked '# slow' in the README: {cmd.slow}")
+            pytest.skip(f"marked '# slow' in {cmd.file}: {cmd.slow}")
         proc = _run(cmd.text, cwd, "python")
-        assert proc.returncode == 0, f"README.md:{cmd.line}\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
+        assert proc.returncode == 0, f"{cmd.file}:{cmd.line}\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
         return
     plan = _plan(cmd)
     if isinstance(plan, str):
         pytest.skip(plan)
     for earlier in COMMANDS:  # a command may use what the ones before it in its block wrote (run alone: -k)
-        if earlier.block == cmd.block and earlier.line < cmd.line and earlier not in _DONE:
+        if (earlier.file, earlier.block) == (cmd.file, cmd.block) and earlier.line < cmd.line and earlier not in _DONE:
             prev = _plan(earlier)
             if not isinstance(prev, str):
                 _execute(earlier, *prev, cwd)
     _execute(cmd, *plan, cwd)
+
+
+def _page(name: str) -> str:
+    return (ROOT / name).read_text(encoding="utf-8")
 
 
 def test_the_readme_has_commands_and_marks_the_slow_ones():
@@ -267,12 +307,12 @@ def test_the_readme_has_commands_and_marks_the_slow_ones():
     assert train and all(c.slow for c in train)
 
 
-def test_every_script_has_its_help_command_in_the_readme():
+def test_every_script_has_its_help_command_in_the_docs():
     from test_cli_help import _script_modules
 
     shown = {_module(argv) for c in COMMANDS if c.lang == "bash" for argv in _segments(c.text) if "--help" in argv}
     missing = sorted(m for m in _script_modules() if m not in shown)
-    assert not missing, f"add `python -m <script> --help` to the README for {missing}"
+    assert not missing, f"add `python -m <script> --help` to docs/cli.md for {missing}"
 
 
 def _python_block(marker: str) -> Command:
@@ -298,18 +338,18 @@ def _table_after(text: str, anchor: str) -> list[list[str]]:
     return rows
 
 
-def test_readme_main_table_has_the_columns_summary_md_writes(tmp_path):
+def test_baseline_page_main_table_has_the_columns_summary_md_writes(tmp_path):
     proc = _run(["python", "-m", "baselines.evaluate", "--seeds", "1", "--steps", "3", "--no-figures",
                  "--no-progress", "--out", "res"], tmp_path)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     written = _table_after((tmp_path / "res" / "summary.md").read_text(), "| policy")
-    shown = _table_after(README.read_text(encoding="utf-8"), "The main command (")
+    shown = _table_after(_page("docs/baseline.md"), "The main command (")
     assert shown[0] == written[0]
     assert [r[:3] for r in shown[2:]] == [r[:3] for r in written[2:]]  # the same runs (policy, scenario, τ_max)
 
 
-def test_readme_info_table_is_info_keys():
-    rows = _table_after(README.read_text(encoding="utf-8"), "**Info**")
+def test_environment_page_info_table_is_info_keys():
+    rows = _table_after(_page("docs/environment.md"), "**Info**")
     keys = [r[0].strip("`") for r in rows[2:]]
     assert keys == list(INFO_KEYS)
     for r in rows[2:]:

@@ -24,7 +24,7 @@ def test_shipped_residual_model_runs_one_episode():
     assert trace.valid.all() and not trace.terminated.any()  # ran to the 10 s horizon
     assert np.isfinite(trace.position_error).all() and np.all(np.abs(trace.torque) <= cfg.torque_limit + 1e-9)
     m = episode_metrics(trace)[0]
-    assert m["final_position_error"] < 0.1  # it still reaches the formation (the README reports the exact numbers)
+    assert m["final_position_error"] < 0.1  # it still reaches the formation (docs/rl.md reports the exact numbers)
     again = run_episodes(cfg, load_policy(str(MODEL), cfg), [100])
     np.testing.assert_array_equal(trace.position_error, again.position_error)  # deterministic
 
