@@ -100,18 +100,25 @@ def test_selection_reads_validation_only_then_tests_once(tmp_path, monkeypatch):
 
 def test_analytic_references_choose_on_validation(monkeypatch):
     calls = []
+    variant = "uncoupled-heading_velocity-default"
+    val_err = {"zero": 1.4, "synchronous": 0.2, "uncoupled": 0.1, "velocity_tracking": 0.15, variant: 0.08}
+    test_err = {"zero": 1.4, "synchronous": 0.05, "uncoupled": 0.1, "velocity_tracking": 0.01, variant: 0.09}
 
     def fake(task, policy, split="validation", **kw):
         calls.append((policy, split))
-        val = {"zero": 1.4, "synchronous": 0.2, "uncoupled": 0.1, "velocity_tracking": 0.15}[policy]
-        test = {"zero": 1.4, "synchronous": 0.05, "uncoupled": 0.1, "velocity_tracking": 0.01}[policy]
-        return _fake_result(val if split == "validation" else test, policy=policy)
+        err = (val_err if split == "validation" else test_err).get(policy, 0.3 if split == "validation" else 0.001)
+        return _fake_result(err, policy=policy)
 
     monkeypatch.setattr(lb, "evaluate_on_task", fake)
     ref = lb.analytic_references(TASK)
-    assert ref["best"] == "uncoupled" and ref["best_torque"] == "uncoupled"  # test numbers never decide
-    first_test = next(i for i, c in enumerate(calls) if c[1] == "test")
-    assert all(c[1] == "validation" for c in calls[:first_test]) and len(calls) == 2 * first_test
+    assert ref["best"] == variant and ref["best_torque"] == variant  # test numbers never decide
+    candidates = lb.analytic_candidates(TASK)
+    assert variant in candidates and "random" not in candidates and len(candidates) > 10
+    val_calls = [p for p, split in calls if split == "validation"]
+    test_calls = [p for p, split in calls if split == "test"]
+    assert val_calls == candidates and calls[: len(val_calls)] == [(p, "validation") for p in candidates]
+    # on test: only the shown laws and the chosen one (a variant that would look best on test is never run there)
+    assert test_calls == ["zero", "synchronous", "uncoupled", "velocity_tracking", variant]
     assert np.isclose(ref["test"]["velocity_tracking"]["summary"]["rms_position_error"]["mean"], 0.0115)
 
 

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines import VELOCITY_POLICY_NAMES
+from baselines import POLICY_NAMES, VELOCITY_POLICY_NAMES
 from baselines.metrics import t_half_width
 from baselines.task_eval import evaluate_on_task
 from sync_formation_env._cli import DefaultsHelpFormatter
@@ -50,7 +50,7 @@ from sync_formation_env.tasks import make_task, task_ids
 from .config import TrainConfig
 
 __all__ = [
-    "LEARNERS", "GRIDS", "Learner", "Cell", "ROW_METRICS", "analytic_references", "select_and_test",
+    "LEARNERS", "GRIDS", "Learner", "Cell", "ROW_METRICS", "analytic_candidates", "analytic_references", "select_and_test",
     "aggregate", "write_outputs", "run_leaderboard", "main",
 ]  # fmt: skip
 
@@ -214,26 +214,40 @@ GRIDS: dict[str, Any] = {
 
 # --- analytic references -----------------------------------------------------------------------
 def _laws_for(task_id: str) -> list[str]:
+    """The laws shown on every task: :data:`TORQUE_LAWS`, plus the velocity laws on a velocity task."""
     laws = list(TORQUE_LAWS)
     if make_task(task_id).config.action_interface == "velocity":
         laws += list(VELOCITY_POLICY_NAMES)
     return laws
 
 
+def analytic_candidates(task_id: str) -> list[str]:
+    """Every named analytic law that may be a task's best: the shown laws and each realisation × gain
+    variant of the synchronous and uncoupled laws (``baselines.POLICY_NAMES``, without ``random``)."""
+    laws = _laws_for(task_id)
+    return laws + [n for n in POLICY_NAMES if n not in laws and n != "random" and n not in VELOCITY_POLICY_NAMES]
+
+
 def analytic_references(task_id: str, max_episodes: int | None = None) -> dict[str, Any]:
-    """Every analytic law of the task on validation and test, and the best law (chosen on validation).
+    """The analytic laws of the task on validation and test, and the best law (chosen on validation).
+
+    Every candidate of :func:`analytic_candidates` runs on the validation episodes; the best (lowest
+    RMS position error, ``zero`` excluded) and the best torque law are chosen there, and only the shown
+    laws and those two run on the test episodes, so the test episodes choose nothing.
 
     :returns: ``{"best": name, "best_torque": name, "validation": {law: result}, "test": {law: result}}``.
     """
-    val = {law: evaluate_on_task(task_id, law, "validation", max_episodes=max_episodes) for law in _laws_for(task_id)}
+    val = {law: evaluate_on_task(task_id, law, "validation", max_episodes=max_episodes)
+           for law in analytic_candidates(task_id)}  # fmt: skip
 
     def best_of(names: Sequence[str]) -> str:
         cands = [n for n in names if n != "zero"]
         return min(cands, key=lambda n: val[n]["summary"]["rms_position_error"]["mean"])
 
     best = best_of(list(val))
-    best_torque = best_of([n for n in val if n in TORQUE_LAWS])
-    test = {law: evaluate_on_task(task_id, law, "test", max_episodes=max_episodes) for law in val}
+    best_torque = best_of([n for n in val if n not in VELOCITY_POLICY_NAMES])
+    shown = list(dict.fromkeys([*_laws_for(task_id), best_torque, best]))
+    test = {law: evaluate_on_task(task_id, law, "test", max_episodes=max_episodes) for law in shown}
     return {"best": best, "best_torque": best_torque, "validation": val, "test": test}
 
 
