@@ -1,4 +1,4 @@
-"""Episode metrics, defined once (the README's table uses exactly these).
+"""Episode metrics, defined once (the tables of docs/baseline.md use exactly these).
 
 For each episode (one seed), over its valid instants ``t`` (until it ended) and robots ``i``:
 

@@ -33,7 +33,7 @@ cannot produce ``f_i`` (only its component along the heading), so the force is *
   for every ``β > 0``. ``steering_feedforward=False`` (the default for ``heading_scaled``) drops
   ``θ̇^d``, ``θ̈^d`` from the steering of both target-facing realisations
   (``k_p wrap(θ^d − θ) − k_v ω``); with the scaled push and 50 N·m that keeps the coupled
-  ``asymmetric`` run bounded (:mod:`baselines.coupling_analysis`, README).
+  ``asymmetric`` run bounded (:mod:`baselines.coupling_analysis`, docs/baseline.md).
 * ``heading_velocity``: the same force along the heading, but steering toward the velocity at which
   the law's sliding variable vanishes, ``c_i⁻¹ u_i`` (the direction the coupled law wants to move in,
   not the direction of the robot's own target); blended into yaw damping when that velocity is below

@@ -7,7 +7,7 @@ The physics is the reduced Lagrangian model of a differential-drive robot with w
 torque saturation and RK4 integration (SPEC §1); robots never slip sideways unless the optional
 friction limit (``friction_coefficient``, :mod:`sync_formation_env.slip`) is set. Further optional
 robustness settings: domain randomisation, actuator lag and delay, sensing noise and neighbour-message
-delay/drops, external disturbances (see the README's "Scenarios and robustness options").
+delay/drops, external disturbances (see docs/environment.md, "Scenarios and robustness options").
 
 ## Agents
 ``robot_0 … robot_{N-1}``, ordered around the ring: robot i's neighbours are i−1 and i+1 (mod N).
@@ -45,7 +45,7 @@ Optional Gaussian pose noise (``init_position_noise``, ``init_heading_noise``; o
 
 ## Info
 ``info[agent]`` holds numbers and float64 arrays in SI units, with the same keys at reset and at every
-step: the table is :data:`sync_formation_env.info.INFO_KEYS` (and the README's Info section).
+step: the table is :data:`sync_formation_env.info.INFO_KEYS` (and the Info table of docs/environment.md).
 
 ## Arguments
 ``scenario`` (a preset name, see :mod:`sync_formation_env.scenarios`, or an ``EnvConfig``),

@@ -3,7 +3,7 @@
 Every entry is a number or a numeric array (float64, or int / bool where said), with the **same keys
 at reset and at every step, for every agent and every preset**: tensor-based multi-agent libraries
 build their info specification from the reset info and stack every entry into a tensor.
-:data:`INFO_KEYS` is the table (name -> per-robot shape, unit, meaning); the README's Info table is
+:data:`INFO_KEYS` is the table (name -> per-robot shape, unit, meaning); the Info table of docs/environment.md is
 checked against it. The PettingZoo environment gives each agent its row (``info[agent][key]``, a
 Python ``float`` / ``int`` / ``bool`` for the scalar entries); :class:`~sync_formation_env.vector.BatchedEnv`
 returns the batched arrays, ``(B, N, k)`` per robot and ``(B,)`` for the per-environment entries.

@@ -61,7 +61,7 @@ class TrainConfig:
     log_std_init: float | None = _f(
         None,
         "initial log std of the Gaussian policy, in action units (default: -1 residual, i.e. alpha*0.37 of the "
-        "torque limit; -3 from scratch, 0.05 of it: noise scaled to the plant, see the README)",
+        "torque limit; -3 from scratch, 0.05 of it: noise scaled to the plant, see docs/rl.md)",
     )
     sde_sample_freq: int = _f(
         0,

@@ -120,18 +120,21 @@ LEARNERS: dict[str, Learner] = {
     "residual": Learner(
         "residual",
         "PPO residual over the task's best torque law (zero-initialised, held 10 control steps; SB3)",
+        # a learner step spans 10 robot-steps, so rollouts are short (32 learner steps of 64 slots per update,
+        # 10 epochs) to update as often per robot-step as IPPO; alpha = 0.5: the residual may move each wheel
+        # torque by up to half the limit (the best law leaves the torque unsaturated while its error peaks)
         {
             "algo": "ppo",
             "mode": "residual",
             "num_envs": 16,
             "batch_size": 2048,
-            "n_steps": 128,
-            "n_epochs": 5,
+            "n_steps": 32,
+            "n_epochs": 10,
             "learning_rate": 3e-4,
             "net_arch": [64, 64],
             "log_std_init": -1.0,
             "residual_hold": 10,
-            "alpha": 0.2,
+            "alpha": 0.5,
         },
         interfaces=("torque",),
     ),
@@ -192,10 +195,10 @@ def _grid_full() -> list[Cell]:
 def _grid_measured() -> list[Cell]:
     """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in one sitting:
     IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps, residual PPO on ``mismatch``, ``noisy`` and
-    ``slippery`` at 2 seeds × 1 M, IPPO on the procedural task at 2 seeds × 1.5 M."""
+    ``slippery`` at 2 seeds × 10 M, IPPO on the procedural task at 2 seeds × 1.5 M."""
     cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 3_000_000, 900.0)]
     cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual", (0, 1), 1_000_000, 900.0) for s in ("mismatch", "noisy", "slippery")
+        Cell(f"{s}-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0) for s in ("mismatch", "noisy", "slippery")
     ]
     cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 1_500_000, 900.0)]
     return cells
