@@ -1,6 +1,7 @@
 """Residual RL: the residual wrapper, the trainer (smoke runs) and trained-model evaluation."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -284,3 +285,33 @@ def test_scratch_exploration_is_scaled_to_the_plant():
     seeds = list(VALIDATION_SEEDS[:1])
     zero = _analytic_return("paper", "zero", seeds)
     assert initial_policy_return(cfg, seeds) > 4.0 * zero  # returns are negative: at most 4x worse
+
+
+def test_gsde_noise_is_calibrated_to_log_std_init_and_held_between_redraws():
+    """gSDE (``sde_sample_freq``): the initial noise has std ``exp(log_std_init)`` on normalised observations,
+    the mean starts at zero, and the same noise is applied until the exploration matrix is redrawn."""
+    import torch
+
+    from training.train import _make_model, make_training_env
+
+    cfg = TrainConfig(scenario="paper", mode="scratch", num_envs=4, batch_size=128, sde_sample_freq=10,
+                      log_std_init=-1.0, progress=False)  # fmt: skip
+    venv = make_training_env(cfg)
+    model = _make_model(cfg, venv)
+    obs = torch.randn(4096, *model.policy.observation_space.shape, generator=torch.Generator().manual_seed(1))
+    std = model.policy.get_distribution(obs).distribution.stddev.detach().numpy()
+    assert abs(float(np.sqrt(np.mean(std**2))) / math.exp(-1.0) - 1.0) < 0.1  # (calibrated on another sample)
+    o = venv.reset()
+    np.testing.assert_array_equal(model.predict(o, deterministic=True)[0], 0.0)
+    first, again = (model.predict(o, deterministic=False)[0] for _ in range(2))
+    np.testing.assert_array_equal(first, again)  # held: the same observation gets the same noise
+    model.policy.reset_noise(o.shape[0])
+    assert not np.array_equal(model.predict(o, deterministic=False)[0], first)  # redrawn
+    venv.close()
+
+
+def test_gsde_is_refused_for_sac_and_for_negative_frequencies():
+    with pytest.raises(ValueError, match="gSDE"):
+        TrainConfig(algo="sac", sde_sample_freq=10)
+    with pytest.raises(ValueError, match="sde_sample_freq"):
+        TrainConfig(sde_sample_freq=-1)
