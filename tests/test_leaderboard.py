@@ -68,7 +68,8 @@ def test_cells_are_validated():
 def test_exploration_is_scaled_per_interface():
     vel = lb.trial_configs(lb.Cell(TASK, "ippo", (0, 1), 1000), lb.Path("/tmp/x"), "uncoupled")
     tq = lb.trial_configs(lb.Cell("paper-torque-5ms-v0", "ippo", (0,), 1000), lb.Path("/tmp/x"), "uncoupled")
-    assert [c.seed for c in vel] == [0, 1] and vel[0].log_std_init == -1.0 and tq[0].log_std_init == -3.0
+    assert [c.seed for c in vel] == [0, 1] and vel[0].log_std_init == -1.0 and tq[0].log_std_init == -1.0
+    assert vel[0].sde_sample_freq == 0 and tq[0].sde_sample_freq == 10  # torque noise held 50 ms (gSDE)
     # the same look-ahead in seconds at every control rate: 5 s of discount, 1 s of GAE
     assert vel[0].gamma == pytest.approx(0.99) and tq[0].gamma == pytest.approx(0.999)
     assert vel[0].gae_lambda == pytest.approx(0.95) and tq[0].gae_lambda == pytest.approx(0.995)
@@ -140,3 +141,14 @@ def test_smoke_grid_end_to_end_through_ray(tmp_path):
     # resumed: nothing is trained or evaluated again, the same table comes out
     again = lb.run_leaderboard(lb.GRIDS["smoke"](), out, num_cpus=2, max_episodes=2)
     assert again == rows
+
+
+def test_learner_settings_scale_with_the_control_step():
+    ippo = lb.LEARNERS["ippo"]
+    at5 = ippo.settings_for("torque", 0.005)
+    at50 = ippo.settings_for("torque", 0.05)
+    assert np.isclose(at5["gamma"], 0.999) and np.isclose(at50["gamma"], 0.99)
+    assert at5["sde_sample_freq"] == 10 and "sde_sample_freq" not in at50  # noise held 50 ms on 5 ms torques
+    assert "sde_sample_freq" not in ippo.settings_for("velocity", 0.05)
+    res = lb.LEARNERS["residual"].settings_for("torque", 0.005)  # a learner step spans the 10-step hold
+    assert np.isclose(res["gamma"], 0.99) and "sde_sample_freq" not in res

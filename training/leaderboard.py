@@ -70,6 +70,8 @@ class Learner:
     :param per_interface: settings that differ by action interface (``{"velocity": {...}}``).
     :param discount_horizon_s: look-ahead of the discount [s] (``None``: ``gamma`` as in ``settings``).
     :param gae_horizon_s: look-ahead of GAE's ``λ`` [s] (``None``: ``gae_lambda`` as in ``settings``).
+    :param exploration_hold_s: per action interface, how long the exploration noise is held [s]: gSDE with
+        its noise redrawn every ``round(hold / control_dt)`` control steps where that is more than one.
     """
 
     name: str
@@ -79,6 +81,7 @@ class Learner:
     per_interface: dict[str, dict[str, Any]] = field(default_factory=dict)
     discount_horizon_s: float | None = 5.0
     gae_horizon_s: float | None = 1.0
+    exploration_hold_s: dict[str, float] = field(default_factory=dict)
 
     def settings_for(self, interface: str, control_dt: float) -> dict[str, Any]:
         """The training settings on a task with action interface ``interface`` and policy step ``control_dt``.
@@ -95,6 +98,9 @@ class Learner:
             out["gamma"] = 1.0 - control_dt / self.discount_horizon_s
         if self.gae_horizon_s is not None:
             out["gae_lambda"] = 1.0 - control_dt / self.gae_horizon_s
+        hold = self.exploration_hold_s.get(interface)
+        if hold is not None and round(hold / control_dt) > 1:
+            out["sde_sample_freq"] = round(hold / control_dt)
         return out
 
 
@@ -113,9 +119,11 @@ LEARNERS: dict[str, Learner] = {
             "learning_rate": 3e-4,
             "net_arch": [64, 64],
         },
-        # exploration scaled to the plant: a velocity command is tracked by the inner loop (σ = 0.37 of the
-        # limits); a torque every 5 ms is integrated twice by the plant (σ = 0.05 of the torque limit)
-        per_interface={"velocity": {"log_std_init": -1.0}, "torque": {"log_std_init": -3.0, "n_steps": 256}},
+        # exploration scaled to the plant: σ = 0.37 of the limits on both interfaces; on torques the noise is
+        # held 50 ms (gSDE), since the plant integrates a torque twice and averages i.i.d. 5 ms draws away
+        # (docs/tasks.md, the probes)
+        per_interface={"velocity": {"log_std_init": -1.0}, "torque": {"log_std_init": -1.0, "n_steps": 256}},
+        exploration_hold_s={"torque": 0.05},
     ),
     "residual": Learner(
         "residual",
