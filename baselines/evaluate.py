@@ -7,6 +7,8 @@
   metric of :mod:`baselines.metrics`;
 * ``summary.json`` — a list with one object per (policy, scenario, torque limit): ``policy``,
   ``scenario``, ``torque_limit``, ``seeds`` and the mean over seeds of every metric (plus ``<metric>_ci95``);
+  for the synchronous controller and its ablations also ``controller``: its settings
+  (:class:`~baselines.controller_settings.ControllerSettings`) and gains, as run;
 * ``summary.md`` — the same as a Markdown table, mean ± 95% half-width over seeds;
 * ``fig2_trajectories_<scenario>_<policy>.png`` and ``fig3_errors_<scenario>_<policy>.png`` (seed
   of the first episode), and with ``--video`` ``episode_<scenario>_<policy>.gif``. ``<policy>`` is the
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import importlib.util
 import json
 import math
@@ -40,6 +43,7 @@ from sync_formation_env.scenarios import make_config, scenario_names
 from . import POLICY_LOADERS, POLICY_NAMES, load_policy
 from .metrics import METRIC_NAMES, episode_metrics, summarise
 from .rollout import run_episodes
+from .synchronous import SynchronousController
 
 __all__ = ["main", "parse_seeds", "evaluate", "figure_tag", "check_out_dir", "check_policy_specs"]
 
@@ -240,6 +244,7 @@ def evaluate(
                 "startup_time": startup_time,
                 **{k: stats[k]["mean"] for k in METRIC_NAMES},
                 **{f"{k}_ci95": stats[k]["ci95"] for k in METRIC_NAMES},
+                **_controller_record(policy),
             }  # fmt: skip
         )
         suffix = f"{sc}_{ptag}" + ("" if tl is None else f"_tau{_fmt(cfg.torque_limit)}")
@@ -255,6 +260,13 @@ def evaluate(
             save_video(cfg, load_policy(pname, cfg), seeds[0], out / f"episode_{suffix}.gif", max_steps=max_steps)
     _write(out, rows, summary)
     return summary
+
+
+def _controller_record(policy: Any) -> dict[str, Any]:
+    """``{"controller": {"settings", "gains"}}`` for a synchronous controller (what exactly ran), else ``{}``."""
+    if not isinstance(policy, SynchronousController):
+        return {}
+    return {"controller": {"settings": policy.settings.to_dict(), "gains": dataclasses.asdict(policy.gains)}}
 
 
 def _json_safe(x: Any) -> Any:

@@ -53,7 +53,12 @@ def _rollout(cfg: EnvConfig, seed: int, actions: np.ndarray) -> np.ndarray:
 
 
 def oracle_episode(
-    cfg: EnvConfig, seed: int, law: str, horizon_s: float = 2.0, piece_s: float = 0.025, max_iter: int = 60,
+    cfg: EnvConfig,
+    seed: int,
+    law: str,
+    horizon_s: float = 2.0,
+    piece_s: float = 0.025,
+    max_iter: int = 60,
     fd_step: float = 1e-4,
 ) -> dict[str, Any]:
     """The law's and the oracle's squared position errors on one episode (see the module docstring).

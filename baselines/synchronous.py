@@ -74,19 +74,19 @@ Coupling options (all off by default, so the paper's law and the defaults are un
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from sync_formation_env.config import EnvConfig
 from sync_formation_env.observation import OBS_INDEX
 
+from .controller_settings import REALISATIONS, SATURATIONS, ControllerSettings
 from .gains import SyncGains
 from .policy import action_bounds, check_obs, reset_ids
 
-__all__ = ["SynchronousController", "REALISATIONS", "SATURATIONS", "WorldObs", "forward_acceleration", "world_obs"]
-
-REALISATIONS = ("heading", "heading_scaled", "heading_velocity", "offaxle")
-SATURATIONS = ("priority", "scale")
+__all__ = ["SynchronousController", "ControllerSettings", "REALISATIONS", "SATURATIONS", "WorldObs",
+           "forward_acceleration", "world_obs"]  # fmt: skip
 
 _I = OBS_INDEX
 _BODY_PAIRS = ("e_fwd", "e_dot_fwd", "qd_dot_fwd", "qd_ddot_fwd")  # consecutive (fwd, lat) pairs
@@ -157,82 +157,45 @@ class SynchronousController:
     :param config: the environment settings: the *nominal* robot parameters ``config.robot``, the
         control step ``config.control_dt`` (the integrator's step), the torque limit and action units.
     :param gains: controller gains (:class:`SyncGains`; default: the paper's values).
-    :param realisation: one of :data:`REALISATIONS` (see the module docstring).
-    :param reverse: heading realisations: drive backwards to a target (direction) behind the robot.
-    :param hold_radius: ``δ`` [m], ``heading``: below about this error the heading is held (> 0).
-    :param velocity_hold: [m/s], ``heading_velocity``: below about this speed the heading is held (> 0).
-    :param reverse_hysteresis: [rad] hysteresis of the forward/reverse switch around ±90°, in [0, π/2).
-    :param offaxle_distance: ``L`` [m] of the off-axle point (> 0).
-    :param anti_windup: freeze the integral of a robot while its command saturates.
-    :param integral_leak: ``κ`` [1/s] (>= 0): the integral obeys ``İ_i = Δε_i − κ I_i``. Over the ring
-        ``Σ_i Δε_i = 0``, so without a leak ``Σ_i I_i`` is conserved — until anti-windup freezes some
-        robots and not their neighbours, or delayed/dropped messages make the two ends of a link see
-        different ε: then ``Σ_i I_i`` drifts and the team settles with a common offset
-        ``c_i e_i = −β Σ I / N ≠ 0``. The leak returns ``Σ_i I_i`` to zero (equilibrium
-        ``(I + (β/κ) L) x = 0`` has only ``x = 0``). Default 1 /s.
-    :param steering_feedforward: ``heading``, ``heading_scaled``: include ``θ̈^d`` and ``θ̇^d`` in the
-        steering law (the paper's computed torque); ``False`` steers with ``k_p wrap(θ^d − θ) − k_v ω``.
-        ``None`` (default): on for ``heading`` (the paper's law), off for the other realisations.
-    :param coupling_bound: ``b`` [m] (> 0, ``inf`` = unbounded, the default): tanh bound of every coupling
-        term (module docstring).
-    :param saturation: ``"priority"`` (default: steering first) or ``"scale"`` (the whole wheel pair
-        scaled by one factor), see the module docstring.
+    :param settings: every option below as one :class:`ControllerSettings`; or pass the options as
+        keywords (``SynchronousController(config, realisation="heading")``), not both.
+    :param options: the fields of :class:`ControllerSettings` as keywords (realisation, reverse, hold
+        radius, velocity hold, reverse hysteresis, off-axle distance, anti-windup, integral leak, steering
+        feed-forward, coupling bound, saturation; their meaning is documented there).
     """
 
     def __init__(
         self,
         config: EnvConfig,
         gains: SyncGains | None = None,
-        realisation: str = "heading_scaled",
-        reverse: bool = True,
-        hold_radius: float = 0.02,
-        velocity_hold: float = 0.05,
-        reverse_hysteresis: float = 0.2,
-        offaxle_distance: float = 0.3,
-        anti_windup: bool = True,
-        integral_leak: float = 1.0,
-        steering_feedforward: bool | None = None,
-        coupling_bound: float = math.inf,
-        saturation: str = "priority",
+        settings: ControllerSettings | None = None,
+        **options: Any,
     ) -> None:
-        if realisation not in REALISATIONS:
-            raise ValueError(f"realisation must be one of {REALISATIONS}, got {realisation!r}")
         if gains is not None and not isinstance(gains, SyncGains):
             raise ValueError(f"gains must be a SyncGains, got {type(gains).__name__}")
-        for name, val, unit in (
-            ("hold_radius", hold_radius, "m"),
-            ("velocity_hold", velocity_hold, "m/s"),
-            ("offaxle_distance", offaxle_distance, "m"),
-        ):
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-                raise ValueError(f"{name} must be a finite number > 0 {unit}, got {val!r}")
-        if not (isinstance(reverse_hysteresis, (int, float)) and 0 <= reverse_hysteresis < math.pi / 2):
-            raise ValueError(f"reverse_hysteresis must be in [0, pi/2) rad, got {reverse_hysteresis!r}")
+        if settings is None:
+            settings = ControllerSettings(**options)  # the loose keywords: any ControllerSettings field
+        elif not isinstance(settings, ControllerSettings):
+            raise ValueError(f"settings must be a ControllerSettings, got {type(settings).__name__}")
+        elif options:
+            raise ValueError(f"pass the options inside settings=, not beside it: {sorted(options)}")
+        if settings.integral_leak * config.control_dt >= 1.0:
+            raise ValueError(
+                f"integral_leak must be < 1/control_dt = {1 / config.control_dt:g} 1/s, got {settings.integral_leak!r}"
+            )
+        self.settings = settings.resolved()  #: the settings in force (feed-forward decided)
         self.config = config
         self.gains = gains if gains is not None else SyncGains()
-        self.realisation = realisation
-        self.reverse = bool(reverse)
-        self.hold_radius = float(hold_radius)
-        self.velocity_hold = float(velocity_hold)
-        self.reverse_hysteresis = float(reverse_hysteresis)
-        self.offaxle_distance = float(offaxle_distance)
-        self.anti_windup = bool(anti_windup)
-        if not (isinstance(integral_leak, (int, float)) and math.isfinite(integral_leak) and integral_leak >= 0):
-            raise ValueError(f"integral_leak must be a finite number >= 0 1/s, got {integral_leak!r}")
-        if integral_leak * config.control_dt >= 1.0:
-            raise ValueError(
-                f"integral_leak must be < 1/control_dt = {1 / config.control_dt:g} 1/s, got {integral_leak!r}"
-            )
-        self.integral_leak = float(integral_leak)
-        if not (isinstance(coupling_bound, (int, float)) and coupling_bound > 0) or math.isnan(coupling_bound):
-            raise ValueError(f"coupling_bound must be a number > 0 m (inf: unbounded), got {coupling_bound!r}")
-        self.coupling_bound = float(coupling_bound)
-        if saturation not in SATURATIONS:
-            raise ValueError(f"saturation must be one of {SATURATIONS}, got {saturation!r}")
-        self.saturation = saturation
-        if steering_feedforward is None:
-            steering_feedforward = realisation == "heading"
-        self.steering_feedforward = bool(steering_feedforward)
+        st = self.settings
+        self.realisation, self.reverse, self.hold_radius = st.realisation, st.reverse, st.hold_radius
+        self.velocity_hold, self.reverse_hysteresis = st.velocity_hold, st.reverse_hysteresis
+        self.offaxle_distance, self.anti_windup, self.integral_leak = (
+            st.offaxle_distance,
+            st.anti_windup,
+            st.integral_leak,
+        )
+        self.coupling_bound, self.saturation = st.coupling_bound, st.saturation
+        self.steering_feedforward = bool(st.steering_feedforward)
         self.n_robots = config.n_robots
         self.dt = config.control_dt
         p = config.robot.broadcast(1, config.n_robots)

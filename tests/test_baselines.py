@@ -242,3 +242,41 @@ def test_the_law_synchronises_a_holonomic_team():
     coupled = _point_mass_peak_sync(GAIN_PRESETS["default"])
     alone = _point_mass_peak_sync(GAIN_PRESETS["default"].uncoupled())
     assert coupled < alone / 3.0
+
+
+def test_controller_settings_are_one_validated_serialisable_object():
+    import math as _m
+
+    from baselines.controller_settings import ControllerSettings
+
+    cfg = make_config("paper")
+    s = ControllerSettings(realisation="heading", coupling_bound=0.5)
+    assert ControllerSettings.from_dict(s.to_dict()) == s
+    assert ControllerSettings().to_dict()["coupling_bound"] is None  # inf as JSON null
+    assert ControllerSettings.from_dict(ControllerSettings().to_dict()).coupling_bound == _m.inf
+    a = SynchronousController(cfg, settings=s)
+    b = SynchronousController(cfg, realisation="heading", coupling_bound=0.5)  # the loose keywords still work
+    assert a.settings == b.settings and a.settings.steering_feedforward is True  # resolved for 'heading'
+    for bad, msg in (({"hold_radius": 0.0}, "hold_radius"), ({"reverse": 2}, "reverse"),
+                     ({"saturation": "clip"}, "saturation"), ({"integral_leak": True}, "integral_leak")):  # fmt: skip
+        with pytest.raises(ValueError, match=msg):
+            ControllerSettings(**bad)
+    with pytest.raises(ValueError, match="unknown controller setting"):
+        ControllerSettings.from_dict({"gain": 1})
+    with pytest.raises(ValueError, match="not beside it"):
+        SynchronousController(cfg, settings=s, reverse=False)
+    with pytest.raises(ValueError, match="1/control_dt"):
+        SynchronousController(cfg, integral_leak=500.0)
+
+
+def test_evaluation_summary_records_the_controller_that_ran(tmp_path):
+    import json as _json
+
+    from baselines.evaluate import main as evaluate_main
+
+    evaluate_main(["--policy", "uncoupled", "zero", "--seeds", "1", "--steps", "3", "--no-figures", "--no-progress",
+                   "--out", str(tmp_path / "r")])  # fmt: skip
+    rows = _json.loads((tmp_path / "r" / "summary.json").read_text())
+    ctl = rows[0]["controller"]
+    assert ctl["settings"]["realisation"] == "heading_scaled" and ctl["gains"]["k_sync"] == [0.0, 0.0]
+    assert "controller" not in rows[1]  # zero torques: no controller

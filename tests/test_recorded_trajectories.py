@@ -61,14 +61,31 @@ CASES: dict[str, tuple[Callable[[], EnvConfig], int, int, str]] = {
     "mismatch_randomization_B3": (_cfg("mismatch"), 3, 120, "synchronous"),
     "noisy_sensing_messages_B3": (_cfg("noisy"), 3, 120, "synchronous"),
     "slippery_slip_pushes_B2": (_cfg("slippery", disturbances=_PUSHES), 2, 120, "random"),
-    "actuator_lag_delay_B2": (_cfg(actuators=ActuatorSpec(motor_time_constant=0.02, control_delay=3)), 2, 120,
-                              "synchronous"),  # fmt: skip
+    "actuator_lag_delay_B2": (
+        _cfg(actuators=ActuatorSpec(motor_time_constant=0.02, control_delay=3)),
+        2,
+        120,
+        "synchronous",
+    ),  # fmt: skip
     "all_options_B4_autoreset": (
-        _cfg("slippery", disturbances=_PUSHES, actuators=ActuatorSpec(motor_time_constant=0.01, control_delay=2),
-             sensing=SensingSpec(position_noise=0.01, heading_noise=0.01, speed_noise=0.02, yaw_rate_noise=0.02,
-                                 message_delay=2, message_drop_prob=0.3),
-             randomization=make_config("mismatch").randomization, max_position_error=0.3),
-        4, 160, "random",
+        _cfg(
+            "slippery",
+            disturbances=_PUSHES,
+            actuators=ActuatorSpec(motor_time_constant=0.01, control_delay=2),
+            sensing=SensingSpec(
+                position_noise=0.01,
+                heading_noise=0.01,
+                speed_noise=0.02,
+                yaw_rate_noise=0.02,
+                message_delay=2,
+                message_drop_prob=0.3,
+            ),
+            randomization=make_config("mismatch").randomization,
+            max_position_error=0.3,
+        ),
+        4,
+        160,
+        "random",
     ),  # fmt: skip
     "noisy_parallel_env": (_cfg("noisy"), 1, 120, "parallel"),  # built by scenario name
 }
