@@ -13,6 +13,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from sync_formation_env.config import EnvConfig
+from sync_formation_env.engine import action_box
 from sync_formation_env.observation import OBS_DIM
 
 __all__ = ["Policy", "ZeroPolicy", "RandomPolicy", "action_bounds", "check_obs", "reset_ids"]
@@ -40,9 +41,8 @@ def action_bounds(config: EnvConfig) -> tuple[float, float, float]:
             f"this policy outputs wheel torques but the environment takes action_interface="
             f"{config.action_interface!r}; run it with action_interface='torque' (a task's reference_config)"
         )
-    if config.action_mode == "normalized":
-        return -1.0, 1.0, float(config.torque_limit)
-    return -float(config.torque_limit), float(config.torque_limit), 1.0
+    low, high, scale = action_box(config)  # the engine's box: one definition
+    return float(low), float(high), float(scale)
 
 
 def check_obs(obs: np.ndarray, n_robots: int) -> np.ndarray:
