@@ -137,6 +137,10 @@ class BatchedEnv:
     :param render_mode: ``None`` or ``"rgb_array"`` (frames of one environment).
     :param render_env: index of the environment that :meth:`render` draws (``0 <= render_env < B``).
     :param render_size: frame side [px] (>= 64).
+    :param episode_steps: end every episode after this many control steps (>= 1; ``None``: at the
+        horizon), reported as a truncation, so a learner bootstraps its value there; the observation's
+        time feature still counts toward the configured horizon. For training on the start of the task
+        (where most of its error is) without changing what the policy observes.
     :param settings: any :class:`~sync_formation_env.config.EnvConfig` field as a keyword override.
     """
 
@@ -150,10 +154,15 @@ class BatchedEnv:
         render_mode: str | None = None,
         render_env: int = 0,
         render_size: int = 512,
+        episode_steps: int | None = None,
         **settings: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if episode_steps is not None and (
+            isinstance(episode_steps, bool) or not isinstance(episode_steps, (int, np.integer)) or episode_steps < 1
+        ):
+            raise ValueError(f"episode_steps must be an integer >= 1 or None, got {episode_steps!r}")
         if render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
         num_envs = int(num_envs)
@@ -168,6 +177,8 @@ class BatchedEnv:
         self.render_mode = render_mode
         self.render_env = int(render_env)
         self.engine = Engine(self.config, batch_size=num_envs)
+        #: episodes are cut (truncated) after this many control steps; ``None``: at the horizon only
+        self.episode_steps = None if episode_steps is None else min(int(episode_steps), self.config.max_steps)
         self._renderer = Renderer(self.config.formation, size=render_size) if render_mode else None
         self.observation_space = spaces.Box(self.engine.obs_low, self.engine.obs_high, (OBS_DIM,), np.float32)
         self.action_space = spaces.Box(
@@ -219,6 +230,10 @@ class BatchedEnv:
         if not self._started:
             raise RuntimeError("call reset() before step()")
         res = self.engine.step(actions)
+        if self.episode_steps is not None:  # a cut before the horizon is a truncation like the horizon's
+            res = res._replace(
+                truncated=res.truncated | ((self.engine.step_count >= self.episode_steps) & ~res.terminated)
+            )
         state = self.engine.robot_state
         done = res.terminated | res.truncated
         ids = np.flatnonzero(done)

@@ -315,3 +315,17 @@ def test_gsde_is_refused_for_sac_and_for_negative_frequencies():
         TrainConfig(algo="sac", sde_sample_freq=10)
     with pytest.raises(ValueError, match="sde_sample_freq"):
         TrainConfig(sde_sample_freq=-1)
+
+
+def test_train_episode_s_cuts_training_episodes_only(tmp_path):
+    from training.config import TrainConfig as TC
+    from training.train import make_training_env
+
+    cfg = TC(task="mismatch-torque-5ms-v0", mode="residual", base_policy="uncoupled", residual_hold=10,
+             train_episode_s=0.5, num_envs=2, out_dir=str(tmp_path), progress=False)  # fmt: skip
+    assert TC.from_json(cfg.to_json()) == cfg and json.loads(TC().to_json())["train_episode_s"] is None
+    venv = make_training_env(cfg)
+    assert venv.venv.batched_env.env.episode_steps == 100  # 0.5 s of 5 ms steps
+    venv.close()
+    with pytest.raises(ValueError, match="train_episode_s"):
+        TC(train_episode_s=0.0)

@@ -199,3 +199,27 @@ def test_final_state_is_the_state_before_the_automatic_reset():
     np.testing.assert_array_equal(np.delete(fin, -5, axis=1), np.delete(ref, -5, axis=1))
     np.testing.assert_array_equal(short.state()[:, -5], 0.0)  # state() is the new episode's
     assert not np.array_equal(short.state(), fin)
+
+
+def test_episode_steps_cuts_episodes_as_truncations_and_keeps_the_time_feature():
+    from sync_formation_env.observation import OBS_INDEX
+
+    full, cut = BatchedEnv(2, "paper"), BatchedEnv(2, "paper", episode_steps=5)
+    o_full, _ = full.reset(seed=3)
+    o_cut, _ = cut.reset(seed=3)
+    a = np.zeros((2, 4, 2), np.float32)
+    for k in range(1, 6):
+        o_full, _, _, tr_full, _ = full.step(a)
+        o_cut, _, term, tr_cut, info = cut.step(a)
+        if k < 5:
+            np.testing.assert_array_equal(o_cut, o_full)  # the same episode until the cut
+            assert not tr_cut.any()
+    assert tr_cut.all() and not term.any() and not tr_full.any()
+    assert info["reset_mask"].all() and (info["episode"]["length"] == 5).all()
+    np.testing.assert_array_equal(info["final_observation"], o_full)
+    t_feature = OBS_INDEX["time_fraction"]
+    assert np.allclose(info["final_observation"][..., t_feature], 5 / cut.config.max_steps)  # horizon unchanged
+    assert np.allclose(o_cut[..., t_feature], 0.0)  # the new episode starts at t = 0
+    for bad in (0, -1, True, 2.5):
+        with pytest.raises(ValueError, match="episode_steps"):
+            BatchedEnv(1, "paper", episode_steps=bad)

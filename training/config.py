@@ -50,6 +50,12 @@ class TrainConfig:
     residual_hold: int = _f(
         1, "residual mode: hold each residual for this many control steps (the controller acts every step)"
     )
+    train_episode_s: float = _f(
+        math.inf,
+        "cut training episodes after this many seconds (a truncation: the value is bootstrapped there) and start "
+        "new ones, so that more of the training data is the start-up, where most of the error is; the observation "
+        "is unchanged and evaluation runs whole episodes (inf: whole episodes)",
+    )
     seed: int = _f(0, "seed of the network initialisation and of the training environments")
     total_timesteps: int = _f(2_000_000, "training budget in robot-steps (one slot = one robot of one environment)")
     time_budget_s: float = _f(math.inf, "stop after this many seconds of wall-clock (inf: no limit)")
@@ -105,6 +111,8 @@ class TrainConfig:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"{k} must be an integer >= 0, got {v!r}")
+        if not (self.train_episode_s > 0):
+            raise ValueError(f"train_episode_s must be > 0 s (inf: whole episodes), got {self.train_episode_s!r}")
         if not (self.time_budget_s > 0):
             raise ValueError(f"time_budget_s must be > 0, got {self.time_budget_s!r}")
         if not (0 < self.gamma <= 1) or not (0 < self.gae_lambda <= 1):
@@ -157,7 +165,7 @@ class TrainConfig:
 
     def to_json(self) -> str:
         d = dataclasses.asdict(self)
-        for k in ("time_budget_s", "target_kl"):
+        for k in ("time_budget_s", "target_kl", "train_episode_s"):
             if math.isinf(d[k]):
                 d[k] = None
         return json.dumps(d, indent=2)
@@ -165,7 +173,7 @@ class TrainConfig:
     @classmethod
     def from_json(cls, text: str) -> TrainConfig:
         d = json.loads(text)
-        for k in ("time_budget_s", "target_kl"):
+        for k in ("time_budget_s", "target_kl", "train_episode_s"):
             if d.get(k, None) is None:
                 d[k] = math.inf
         known = {f.name for f in dataclasses.fields(cls)}
