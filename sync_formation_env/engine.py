@@ -65,6 +65,20 @@ def action_box(config: EnvConfig) -> tuple[float | np.ndarray, float | np.ndarra
     return -config.torque_limit, config.torque_limit, 1.0
 
 
+def _splice(full: tuple, ids: np.ndarray, rows: tuple) -> tuple:
+    """A copy of the (nested) result ``full`` with rows ``ids`` replaced by ``rows``; ``full`` is left as it was
+    (its arrays may have been handed out in infos)."""
+    out = []
+    for a, r in zip(full, rows, strict=True):
+        if isinstance(a, tuple):
+            out.append(_splice(a, ids, r))
+        else:
+            b = np.array(a, copy=True)
+            b[ids] = r
+            out.append(b)
+    return type(full)(*out)
+
+
 class StepResult(NamedTuple):
     """Everything one engine step produces. Shapes: ``(B, N, ...)`` per robot, ``(B,)`` per environment."""
 
@@ -177,10 +191,13 @@ class Engine:
         self._actuator.reset(ids)
         self.lateral_velocity[ids] = 0.0
         self.slipping[ids] = False
-        zero = np.zeros((self.batch_size, self.n_robots, 2))
-        torque = zero if self._last is None else self._last.torque.copy()
-        torque[ids] = 0.0
-        self._last = self._evaluate(torque, reset_ids=ids)
+        if self._last is None or ids.size == self.batch_size:
+            torque = np.zeros((self.batch_size, self.n_robots, 2))
+            self._last = self._evaluate(torque, reset_ids=ids)
+        else:  # only the reset rows are evaluated; the others keep their latest result (copied, not changed)
+            with np.errstate(over="ignore", invalid="ignore"):
+                rows = self._evaluate_rows(ids, np.zeros((ids.size, self.n_robots, 2)))
+            self._last = _splice(self._last, ids, rows)
         return self._last
 
     def _randomize(self, ids: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
@@ -302,6 +319,59 @@ class Engine:
     ) -> StepResult:
         with np.errstate(over="ignore", invalid="ignore"):  # non-finite states are detected and reported below
             return self._evaluate_unchecked(torque, lagrange, reset_ids)
+
+    def _evaluate_rows(self, ids: np.ndarray, torque: np.ndarray) -> StepResult:
+        """The result of a reset of environments ``ids`` alone (``torque`` ``(K, N, 2)``): the same numbers as
+        the rows ``ids`` of a whole-batch evaluation, at a cost proportional to ``K``."""
+        cfg = self.config
+        state, steps = self.robot_state[ids], self.step_count[ids]
+        params = type(self.params)(*(np.asarray(p)[ids] for p in self.params))
+        t = steps * cfg.control_dt
+        targets = evaluate_formation(cfg.formation, self.phi, t)
+        slip_u = self.lateral_velocity[ids] if cfg.friction_coefficient is not None else None
+        err = compute_errors(state, targets, lateral_velocity=slip_u)
+        v_dot, w_dot = dynamics.accelerations(torque, params)
+        lagrange = dynamics.lagrange_multipliers(state, torque, v_dot, w_dot, params)
+        frac = np.minimum(steps / cfg.max_steps, 1.0)
+        sensing = cfg.sensing
+        if not sensing.enabled:
+            obs = build_observation(state, targets, err, frac)
+        else:
+            if not sensing.noisy:
+                self.measured_state = self.robot_state
+            else:
+                measured = self.measured_state.copy()
+                measured[ids] = measure(state, sensing, [self._rngs[i] for i in ids])  # type: ignore[arg-type]
+                self.measured_state = measured
+            seen_state = self.measured_state[ids]
+            seen = compute_errors(seen_state, targets, lateral_velocity=slip_u) if sensing.noisy else err
+            obs = build_observation(seen_state, targets, seen, frac)
+            if sensing.messages_imperfect:
+                self._channel.reset(ids, broadcast_of(seen))
+                obs[..., 8:16] = self._channel.sync_terms(seen, ids)
+        terms = compute_reward(err, torque, cfg.reward, cfg.max_position_error)
+        state_finite = _finite_per_env(state)
+        if slip_u is not None:
+            state_finite &= np.all(np.isfinite(slip_u), axis=1)
+        obs_finite = _finite_per_env(obs)
+        err_norm = np.sqrt(err.e[..., 0] * err.e[..., 0] + err.e[..., 1] * err.e[..., 1])
+        reason = np.zeros(ids.size, dtype=np.int64)
+        reason[np.any(err_norm > cfg.max_position_error, axis=1)] = _REASON_ERROR
+        reason[~obs_finite] = _REASON_OBS_OVERFLOW
+        reason[~state_finite] = _REASON_NONFINITE
+        if not np.all(obs_finite):
+            obs = np.clip(
+                np.nan_to_num(obs, nan=0.0, posinf=_OBS_CLAMP, neginf=-_OBS_CLAMP), self.obs_low, self.obs_high
+            )
+        terms = worst_reward_where_non_finite(terms, state_finite, cfg.reward)
+        terminated = reason != 0
+        if cfg.reward.termination_penalty and np.any(terminated):
+            pen = np.repeat(
+                termination_penalty(cfg.reward, cfg.max_steps - steps, terminated)[:, None], self.n_robots, 1
+            )
+            terms = terms._replace(total=terms.total + pen, termination=pen)
+        truncated = (steps >= cfg.max_steps) & ~terminated
+        return StepResult(obs, terms.total, terminated, truncated, reason, terms, torque, lagrange, targets, err, t)
 
     def _observe(self, targets: FormationTargets, err: FormationErrors, reset_ids: np.ndarray | None) -> np.ndarray:
         """Observations through the sensing model: measured own state, and neighbour terms from messages."""

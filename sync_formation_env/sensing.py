@@ -133,13 +133,17 @@ class MessageChannel:
             self.from_next[k, keep[0]] = nxt[k, keep[0]]
             self.from_prev[k, keep[1]] = prv[k, keep[1]]
 
-    def sync_terms(self, err: FormationErrors) -> np.ndarray:
-        """Robot-side ``(ε_i, ε_{i−1}, ε̇_i, ε̇_{i−1})`` from fresh own values and received ones, ``(B, N, 8)``."""
+    def sync_terms(self, err: FormationErrors, ids: np.ndarray | None = None) -> np.ndarray:
+        """Robot-side ``(ε_i, ε_{i−1}, ε̇_i, ε̇_{i−1})`` from fresh own values and received ones, ``(B, N, 8)``.
+
+        :param ids: the environments ``err`` belongs to (``None``: all of them, in order).
+        """
+        nxt, prv = (self.from_next, self.from_prev) if ids is None else (self.from_next[ids], self.from_prev[ids])
         out = np.empty(err.ce.shape[:2] + (8,))
-        out[..., 0:2] = err.ce - self.from_next[..., 0:2]
-        out[..., 2:4] = self.from_prev[..., 0:2] - err.ce
-        out[..., 4:6] = err.ce_dot - self.from_next[..., 2:4]
-        out[..., 6:8] = self.from_prev[..., 2:4] - err.ce_dot
+        out[..., 0:2] = err.ce - nxt[..., 0:2]
+        out[..., 2:4] = prv[..., 0:2] - err.ce
+        out[..., 4:6] = err.ce_dot - nxt[..., 2:4]
+        out[..., 6:8] = prv[..., 2:4] - err.ce_dot
         return out
 
 

@@ -94,3 +94,35 @@ def test_engine_errors_match_definitions():
     np.testing.assert_allclose(res.errors.sync[:, 2], ce[:, 2] - ce[:, 3])
     np.testing.assert_allclose(res.errors.sync[:, 4], ce[:, 4] - ce[:, 0])
     np.testing.assert_allclose(res.errors.sync.sum(axis=1), 0.0, atol=1e-9)  # ring: Σ ε_i = 0
+
+
+@pytest.mark.parametrize("scenario,over", [("paper", {}), ("noisy", {}), ("slippery", {}), ("mismatch", {}),
+                                           ("paper", {"action_interface": "velocity", "frame_skip": 10})])  # fmt: skip
+def test_a_partial_reset_evaluates_only_its_rows_and_matches_a_whole_batch_evaluation(scenario, over):
+    import copy
+
+    from sync_formation_env.config import EnvConfig
+    from sync_formation_env.scenarios import make_config
+
+    cfg = EnvConfig.from_kwargs(make_config(scenario), **over)
+    eng = Engine(cfg, 5)
+    eng.reset([np.random.default_rng(s) for s in range(5)])
+    rng = np.random.default_rng(1)
+    for _ in range(7):
+        before = eng.step(rng.uniform(-1, 1, (5, cfg.n_robots, 2)))
+    ids = np.array([1, 3])
+    whole = copy.deepcopy(eng)
+    whole._last = None  # makes reset() evaluate the whole batch, as it always did
+    gens = [np.random.default_rng(100 + k) for k in ids]
+    new = eng.reset(copy.deepcopy(gens), env_ids=ids)
+    ref = whole.reset(copy.deepcopy(gens), env_ids=ids)
+    for name in ("obs", "reward", "terminated", "truncated", "reason", "time"):
+        np.testing.assert_array_equal(getattr(new, name)[ids], getattr(ref, name)[ids], err_msg=name)
+    np.testing.assert_array_equal(new.errors.e[ids], ref.errors.e[ids])
+    np.testing.assert_array_equal(new.targets.q[ids], ref.targets.q[ids])
+    keep = np.array([0, 2, 4])
+    for name in ("obs", "reward", "torque", "lagrange"):  # the other rows keep their latest step's result
+        np.testing.assert_array_equal(getattr(new, name)[keep], getattr(before, name)[keep], err_msg=name)
+    assert new.obs is not before.obs and before.obs[1].tolist() != new.obs[1].tolist()  # a copy, not an overwrite
+    a = rng.uniform(-1, 1, (5, cfg.n_robots, 2))
+    np.testing.assert_array_equal(eng.step(a).obs, whole.step(a).obs)  # and the engines go on identically
