@@ -41,15 +41,16 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
         load_policy(str(run / "model.zip"), make_task("paper-torque-5ms-v0").config)
 
 
-def test_the_shipped_ippo_model_reproduces_its_recorded_validation_error():
-    """``models/ippo_paper_vel`` is the leaderboard's seed-0 IPPO checkpoint chosen on validation; loaded by
-    path it must give the validation RMS position error recorded when it was chosen."""
+@pytest.mark.parametrize("name", ["ippo_paper_vel", "residual_mismatch_5ms", "residual_noisy_5ms", "residual_slippery_5ms"])
+def test_a_shipped_leaderboard_model_reproduces_its_recorded_validation_error(name):
+    """``models/<name>`` is a leaderboard row's seed-0 checkpoint chosen on validation; loaded by path it must
+    give the validation RMS position error recorded when it was chosen."""
     import json
     from pathlib import Path
 
     from baselines.task_eval import evaluate_on_task
 
-    d = Path(__file__).resolve().parent.parent / "models" / "ippo_paper_vel"
+    d = Path(__file__).resolve().parent.parent / "models" / name
     rec = json.loads((d / "summary.json").read_text())
     kept = dict(map(tuple, rec["validation_rms_position_error_by_checkpoint"]))[rec["kept_checkpoint_robot_steps"]]
     got = evaluate_on_task(rec["task"], str(d / "model.zip"), "validation")
