@@ -349,29 +349,7 @@ class Engine:
             if sensing.messages_imperfect:
                 self._channel.reset(ids, broadcast_of(seen))
                 obs[..., 8:16] = self._channel.sync_terms(seen, ids)
-        terms = compute_reward(err, torque, cfg.reward, cfg.max_position_error)
-        state_finite = _finite_per_env(state)
-        if slip_u is not None:
-            state_finite &= np.all(np.isfinite(slip_u), axis=1)
-        obs_finite = _finite_per_env(obs)
-        err_norm = np.sqrt(err.e[..., 0] * err.e[..., 0] + err.e[..., 1] * err.e[..., 1])
-        reason = np.zeros(ids.size, dtype=np.int64)
-        reason[np.any(err_norm > cfg.max_position_error, axis=1)] = _REASON_ERROR
-        reason[~obs_finite] = _REASON_OBS_OVERFLOW
-        reason[~state_finite] = _REASON_NONFINITE
-        if not np.all(obs_finite):
-            obs = np.clip(
-                np.nan_to_num(obs, nan=0.0, posinf=_OBS_CLAMP, neginf=-_OBS_CLAMP), self.obs_low, self.obs_high
-            )
-        terms = worst_reward_where_non_finite(terms, state_finite, cfg.reward)
-        terminated = reason != 0
-        if cfg.reward.termination_penalty and np.any(terminated):
-            pen = np.repeat(
-                termination_penalty(cfg.reward, cfg.max_steps - steps, terminated)[:, None], self.n_robots, 1
-            )
-            terms = terms._replace(total=terms.total + pen, termination=pen)
-        truncated = (steps >= cfg.max_steps) & ~terminated
-        return StepResult(obs, terms.total, terminated, truncated, reason, terms, torque, lagrange, targets, err, t)
+        return self._result(state, steps, slip_u, obs, err, torque, lagrange, targets, t)
 
     def _observe(self, targets: FormationTargets, err: FormationErrors, reset_ids: np.ndarray | None) -> np.ndarray:
         """Observations through the sensing model: measured own state, and neighbour terms from messages."""
@@ -415,16 +393,30 @@ class Engine:
             v_dot, w_dot = dynamics.accelerations(torque, self.params)
             lagrange = dynamics.lagrange_multipliers(self.robot_state, torque, v_dot, w_dot, self.params)
         obs = self._observe(targets, err, reset_ids)
-        terms = compute_reward(err, torque, cfg.reward, cfg.max_position_error)
+        return self._result(self.robot_state, self.step_count, slip_u, obs, err, torque, lagrange, targets, t)
 
-        state_finite = _finite_per_env(self.robot_state)
+    def _result(
+        self,
+        state: np.ndarray,
+        steps: np.ndarray,
+        slip_u: np.ndarray | None,
+        obs: np.ndarray,
+        err: FormationErrors,
+        torque: np.ndarray,
+        lagrange: np.ndarray,
+        targets: FormationTargets,
+        t: np.ndarray,
+    ) -> StepResult:
+        """Reward, end of episode and the clamped observation of the environments ``state`` ``(K, N, 5)`` holds."""
+        cfg = self.config
+        terms = compute_reward(err, torque, cfg.reward, cfg.max_position_error)
+        state_finite = _finite_per_env(state)
         if slip_u is not None:
             state_finite &= np.all(np.isfinite(slip_u), axis=1)
         obs_finite = _finite_per_env(obs)
         err_norm = np.sqrt(err.e[..., 0] * err.e[..., 0] + err.e[..., 1] * err.e[..., 1])
-        too_far = np.any(err_norm > cfg.max_position_error, axis=1)
-        reason = np.zeros(self.batch_size, dtype=np.int64)
-        reason[too_far] = _REASON_ERROR
+        reason = np.zeros(state.shape[0], dtype=np.int64)
+        reason[np.any(err_norm > cfg.max_position_error, axis=1)] = _REASON_ERROR
         reason[~obs_finite] = _REASON_OBS_OVERFLOW
         reason[~state_finite] = _REASON_NONFINITE
         if not np.all(obs_finite):
@@ -434,10 +426,10 @@ class Engine:
         terms = worst_reward_where_non_finite(terms, state_finite, cfg.reward)
         terminated = reason != 0
         if cfg.reward.termination_penalty and np.any(terminated):
-            pen = termination_penalty(cfg.reward, cfg.max_steps - self.step_count, terminated)
+            pen = termination_penalty(cfg.reward, cfg.max_steps - steps, terminated)
             pen = np.repeat(pen[:, None], self.n_robots, axis=1)
             terms = terms._replace(total=terms.total + pen, termination=pen)
-        truncated = (self.step_count >= cfg.max_steps) & ~terminated
+        truncated = (steps >= cfg.max_steps) & ~terminated
         return StepResult(obs, terms.total, terminated, truncated, reason, terms, torque, lagrange, targets, err, t)
 
     def global_state(self) -> np.ndarray:
