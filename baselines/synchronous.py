@@ -73,6 +73,7 @@ Coupling options (all off by default, so the paper's law and the defaults are un
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -186,16 +187,8 @@ class SynchronousController:
         self.settings = settings.resolved()  #: the settings in force (feed-forward decided)
         self.config = config
         self.gains = gains if gains is not None else SyncGains()
-        st = self.settings
-        self.realisation, self.reverse, self.hold_radius = st.realisation, st.reverse, st.hold_radius
-        self.velocity_hold, self.reverse_hysteresis = st.velocity_hold, st.reverse_hysteresis
-        self.offaxle_distance, self.anti_windup, self.integral_leak = (
-            st.offaxle_distance,
-            st.anti_windup,
-            st.integral_leak,
-        )
-        self.coupling_bound, self.saturation = st.coupling_bound, st.saturation
-        self.steering_feedforward = bool(st.steering_feedforward)
+        for f in dataclasses.fields(self.settings):  # each option also as an attribute (ctl.realisation, …)
+            setattr(self, f.name, getattr(self.settings, f.name))
         self.n_robots = config.n_robots
         self.dt = config.control_dt
         p = config.robot.broadcast(1, config.n_robots)

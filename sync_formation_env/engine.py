@@ -337,12 +337,7 @@ class Engine:
         if not sensing.enabled:
             obs = build_observation(state, targets, err, frac)
         else:
-            if not sensing.noisy:
-                self.measured_state = self.robot_state
-            else:
-                measured = self.measured_state.copy()
-                measured[ids] = measure(state, sensing, [self._rngs[i] for i in ids])  # type: ignore[arg-type]
-                self.measured_state = measured
+            self._measure_reset(ids)
             seen_state = self.measured_state[ids]
             seen = compute_errors(seen_state, targets, lateral_velocity=slip_u) if sensing.noisy else err
             obs = build_observation(seen_state, targets, seen, frac)
@@ -351,21 +346,26 @@ class Engine:
                 obs[..., 8:16] = self._channel.sync_terms(seen, ids)
         return self._result(state, steps, slip_u, obs, err, torque, lagrange, targets, t)
 
+    def _measure_reset(self, ids: np.ndarray | None) -> None:
+        """Measure the state of the reset environments ``ids`` anew (a copy; the others keep their measurement)."""
+        if not self.config.sensing.noisy:
+            self.measured_state = self.robot_state
+            return
+        measured = self.measured_state.copy()
+        rngs = [self._rngs[i] for i in ids]  # type: ignore[union-attr]
+        measured[ids] = measure(self.robot_state[ids], self.config.sensing, rngs)  # type: ignore[arg-type]
+        self.measured_state = measured
+
     def _observe(self, targets: FormationTargets, err: FormationErrors, reset_ids: np.ndarray | None) -> np.ndarray:
         """Observations through the sensing model: measured own state, and neighbour terms from messages."""
         sensing = self.config.sensing
         frac = np.minimum(self.step_count / self.config.max_steps, 1.0)
         if not sensing.enabled:
             return build_observation(self.robot_state, targets, err, frac)
-        if not sensing.noisy:
-            self.measured_state = self.robot_state
-        elif reset_ids is None:
+        if sensing.noisy and reset_ids is None:
             self.measured_state = measure(self.robot_state, sensing, self._rngs)  # type: ignore[arg-type]
         else:
-            measured = self.measured_state.copy()
-            rngs = [self._rngs[i] for i in reset_ids]
-            measured[reset_ids] = measure(self.robot_state[reset_ids], sensing, rngs)  # type: ignore[arg-type]
-            self.measured_state = measured
+            self._measure_reset(reset_ids)
         if sensing.noisy:
             slip_u = self.lateral_velocity if self.config.friction_coefficient is not None else None
             seen = compute_errors(self.measured_state, targets, lateral_velocity=slip_u)

@@ -70,27 +70,17 @@ def _hold(cfg: TrainConfig) -> int:
     return cfg.residual_hold if cfg.mode == "residual" else 1
 
 
-def _control_dt(cfg: TrainConfig) -> float:
-    from sync_formation_env.scenarios import make_config
-
-    if cfg.task:
-        from sync_formation_env.tasks import make_task
-
-        return make_task(cfg.task).config.control_dt
-    return make_config(cfg.scenario).control_dt
-
-
 def make_training_env(cfg: TrainConfig) -> VecNormalize:
     """The (normalised) SB3 VecEnv for ``cfg``: ``num_envs · N`` slots, residual or plain."""
+    from sync_formation_env.scenarios import make_config
+    from sync_formation_env.tasks import make_task
+
+    task = make_task(cfg.task) if cfg.task else None
     cut: dict[str, Any] = {}
     if math.isfinite(cfg.train_episode_s):
-        cut = {"episode_steps": max(1, round(cfg.train_episode_s / _control_dt(cfg)))}
-    if cfg.task:
-        from sync_formation_env.tasks import make_task
-
-        batched = make_task(cfg.task).batched_env(cfg.num_envs, **cut)
-    else:
-        batched = BatchedEnv(cfg.num_envs, cfg.scenario, **cut)
+        control_dt = (task.config if task else make_config(cfg.scenario)).control_dt
+        cut = {"episode_steps": max(1, round(cfg.train_episode_s / control_dt))}
+    batched = task.batched_env(cfg.num_envs, **cut) if task else BatchedEnv(cfg.num_envs, cfg.scenario, **cut)
     env: Any = batched
     if cfg.mode == "residual":
         env = ResidualBatchedEnv(
