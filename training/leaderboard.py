@@ -203,10 +203,10 @@ def _grid_full() -> list[Cell]:
 def _grid_measured() -> list[Cell]:
     """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in one sitting:
     IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps, residual PPO on ``mismatch``, ``noisy`` and
-    ``slippery`` at 2 seeds × 10 M (``noisy`` at 5 seeds), IPPO on the procedural task at 2 seeds × 1.5 M."""
+    ``slippery`` at 5 seeds × 10 M, IPPO on the procedural task at 2 seeds × 1.5 M."""
     cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 3_000_000, 900.0)]
     cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual", tuple(range(5 if s == "noisy" else 2)), 10_000_000, 900.0)
+        Cell(f"{s}-torque-5ms-v0", "residual", tuple(range(5)), 10_000_000, 900.0)
         for s in ("mismatch", "noisy", "slippery")
     ]
     cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 1_500_000, 900.0)]
