@@ -205,10 +205,12 @@ def _grid_measured() -> list[Cell]:
     IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps, residual PPO on ``mismatch``, ``noisy`` and
     ``slippery`` at 5 seeds × 10 M, IPPO on the procedural task at 2 seeds × 1.5 M."""
     cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 3_000_000, 900.0)]
-    cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual", tuple(range(5)), 10_000_000, 900.0)
-        for s in ("mismatch", "noisy", "slippery")
-    ]
+    cells += [Cell("noisy-torque-5ms-v0", "residual", tuple(range(5)), 10_000_000, 900.0)]
+    # seeds 2-4 of mismatch and slippery were added in a later sitting on a busier machine: their wall-clock
+    # cap is a guard against a hung trial (2400 s), not a budget — every run of this grid trains 10 M robot-steps
+    for s in ("mismatch", "slippery"):
+        cells += [Cell(f"{s}-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
+        cells += [Cell(f"{s}-torque-5ms-v0", "residual", (2, 3, 4), 10_000_000, 2400.0)]
     cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 1_500_000, 900.0)]
     return cells
 
