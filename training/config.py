@@ -56,6 +56,11 @@ class TrainConfig:
         "new ones, so that more of the training data is the start-up, where most of the error is; the observation "
         "is unchanged and evaluation runs whole episodes (inf: whole episodes)",
     )
+    train_sync_weight: float | None = _f(
+        None,
+        "weight of the synchronisation term of the training reward, in place of the task's (none: the task's "
+        "reward); a learner setting: evaluation and model selection use the task's metrics, not the reward",
+    )
     seed: int = _f(0, "seed of the network initialisation and of the training environments")
     total_timesteps: int = _f(2_000_000, "training budget in robot-steps (one slot = one robot of one environment)")
     time_budget_s: float = _f(math.inf, "stop after this many seconds of wall-clock (inf: no limit)")
@@ -128,6 +133,11 @@ class TrainConfig:
 
     def _check_and_resolve(self) -> None:
         """The checks that tie fields together, and the mode-dependent defaults."""
+        w = self.train_sync_weight
+        if w is not None and (
+            isinstance(w, bool) or not isinstance(w, (int, float)) or not (math.isfinite(w) and w >= 0)
+        ):
+            raise ValueError(f"train_sync_weight must be a finite number >= 0 (or none), got {w!r}")
         if self.num_envs > TRAIN_SEED_STRIDE:
             raise ValueError(
                 f"num_envs must be <= {TRAIN_SEED_STRIDE} (each training seed owns {TRAIN_SEED_STRIDE} environment "
@@ -208,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument(flag, type=int, nargs="+", default=default, help=help_)
         elif f.name == "algo":
             p.add_argument(flag, choices=ALGOS, default=default, help=help_)
-        elif f.name == "log_std_init":
+        elif f.name in ("log_std_init", "train_sync_weight"):
             p.add_argument(flag, type=float, default=None, help=help_)
         elif f.name == "mode":
             p.add_argument(flag, choices=MODES, default=default, help=help_)

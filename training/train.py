@@ -18,6 +18,7 @@ Training environment ``j`` of run ``seed`` is seeded with ``1_000_000 + 1000·se
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import time
@@ -80,7 +81,10 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
     if math.isfinite(cfg.train_episode_s):
         control_dt = (task.config if task else make_config(cfg.scenario)).control_dt
         cut = {"episode_steps": max(1, round(cfg.train_episode_s / control_dt))}
-    batched = task.batched_env(cfg.num_envs, **cut) if task else BatchedEnv(cfg.num_envs, cfg.scenario, **cut)
+    if cfg.train_sync_weight is None:
+        batched = task.batched_env(cfg.num_envs, **cut) if task else BatchedEnv(cfg.num_envs, cfg.scenario, **cut)
+    else:
+        batched = _with_sync_weight(task, cfg, cut)
     env: Any = batched
     if cfg.mode == "residual":
         env = ResidualBatchedEnv(
@@ -89,6 +93,23 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
     venv = SyncFormationVecEnv(env)
     seed_training_env(venv, cfg)
     return VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
+
+
+def _with_sync_weight(task: Any, cfg: TrainConfig, cut: dict[str, Any]) -> Any:
+    """The training environments of ``cfg`` with the reward's synchronisation weight set to ``train_sync_weight``."""
+    from sync_formation_env.multi import ConcatBatchedEnv
+    from sync_formation_env.scenarios import make_config
+
+    def reweighted(config: Any) -> Any:
+        return dataclasses.replace(config, reward=dataclasses.replace(config.reward, sync=float(cfg.train_sync_weight)))
+
+    if task is None:
+        return BatchedEnv(cfg.num_envs, reweighted(make_config(cfg.scenario)), **cut)
+    if not task.spec.procedural:
+        return BatchedEnv(cfg.num_envs, reweighted(task.config), **cut)
+    configs = task.formation_configs("train")  # as Task.batched_env: environment j runs formation j mod K
+    counts = [len(range(k, cfg.num_envs, len(configs))) for k in range(len(configs))]
+    return ConcatBatchedEnv([BatchedEnv(n, reweighted(c), **cut) for c, n in zip(configs, counts, strict=True) if n])
 
 
 def seed_training_env(venv: SyncFormationVecEnv | VecNormalize, cfg: TrainConfig) -> list[int]:
