@@ -329,3 +329,39 @@ def test_train_episode_s_cuts_training_episodes_only(tmp_path):
     venv.close()
     with pytest.raises(ValueError, match="train_episode_s"):
         TC(train_episode_s=0.0)
+
+
+@pytest.mark.parametrize("task", ["noisy-torque-5ms-v0", "procedural-vel-50ms-v0"])
+def test_train_sync_weight_changes_only_the_training_rewards_sync_term(task):
+    from sync_formation_env.tasks import make_task
+    from training.train import make_training_env
+
+    residual = task.startswith("noisy")
+    kw = dict(mode="residual", base_policy="uncoupled", residual_hold=10) if residual else dict(mode="scratch")
+    venv = make_training_env(TrainConfig(task=task, num_envs=2, train_sync_weight=2.0, progress=False, **kw))
+    inner = venv.venv.batched_env.env if residual else venv.venv.batched_env
+    parts = getattr(inner, "parts", [inner])  # a procedural task: one BatchedEnv per training formation
+    want = make_task(task).config.reward
+    for part in parts:
+        got = part.config.reward
+        assert got.sync == 2.0 and got.position == want.position and got.kind == want.kind
+    assert len(parts) == (1 if residual else 2)
+    venv.close()
+    cfg = TrainConfig(train_sync_weight=2.0, learning_rate_schedule="linear")
+    assert TrainConfig.from_json(cfg.to_json()) == cfg
+    for bad in (-1.0, math.nan, math.inf, True):
+        with pytest.raises(ValueError, match="train_sync_weight"):
+            TrainConfig(train_sync_weight=bad)
+    with pytest.raises(ValueError, match="learning_rate_schedule"):
+        TrainConfig(learning_rate_schedule="cosine")
+
+
+def test_linear_learning_rate_schedule_decays_to_zero_over_the_budget(tmp_path):
+    from stable_baselines3 import PPO
+
+    cfg = TrainConfig(scenario="paper", mode="scratch", num_envs=1, n_steps=8, batch_size=32, n_epochs=1,
+                      total_timesteps=64, learning_rate_schedule="linear", out_dir=str(tmp_path), progress=False)  # fmt: skip
+    train(cfg)
+    model = PPO.load(cfg.run_dir / "model.zip")
+    assert model.lr_schedule(1.0) == pytest.approx(3e-4) and model.lr_schedule(0.5) == pytest.approx(1.5e-4)
+    assert model.policy.optimizer.param_groups[0]["lr"] < 3e-4  # it was decayed during the run

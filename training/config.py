@@ -13,10 +13,11 @@ from typing import Any
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.seeds import MAX_TRAIN_SEEDS, TRAIN_SEED_STRIDE
 
-__all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES", "DEFAULT_LOG_STD_INIT"]
+__all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES", "LR_SCHEDULES", "DEFAULT_LOG_STD_INIT"]
 
 ALGOS = ("ppo", "sac")
 MODES = ("residual", "scratch")
+LR_SCHEDULES = ("constant", "linear")
 #: default ``log_std_init`` per mode: the residual's noise is scaled by alpha already (0.2·e^-1 = 0.07 of the
 #: torque limit); from scratch e^-3 = 0.05 of it (e^-1 = 0.37 loses 15x the return of zero torques on paper)
 DEFAULT_LOG_STD_INIT = {"residual": -1.0, "scratch": -3.0}
@@ -67,6 +68,9 @@ class TrainConfig:
     num_envs: int = _f(8, "parallel environments; the VecEnv has num_envs * n_robots slots (parameter sharing)")
     torch_threads: int = _f(1, "torch CPU threads")
     learning_rate: float = _f(3e-4, "optimizer learning rate")
+    learning_rate_schedule: str = _f(
+        "constant", "constant, or linear: decay the learning rate linearly to 0 over the training budget"
+    )
     gamma: float = _f(0.99, "discount factor")
     net_arch: list = _f([64, 64], "hidden layer sizes of the actor and critic (e.g. --net-arch 64 64)")
     log_std_init: float | None = _f(
@@ -133,6 +137,10 @@ class TrainConfig:
 
     def _check_and_resolve(self) -> None:
         """The checks that tie fields together, and the mode-dependent defaults."""
+        if self.learning_rate_schedule not in LR_SCHEDULES:
+            raise ValueError(
+                f"learning_rate_schedule must be one of {LR_SCHEDULES}, got {self.learning_rate_schedule!r}"
+            )
         w = self.train_sync_weight
         if w is not None and (
             isinstance(w, bool) or not isinstance(w, (int, float)) or not (math.isfinite(w) and w >= 0)
@@ -220,6 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument(flag, choices=ALGOS, default=default, help=help_)
         elif f.name in ("log_std_init", "train_sync_weight"):
             p.add_argument(flag, type=float, default=None, help=help_)
+        elif f.name == "learning_rate_schedule":
+            p.add_argument(flag, choices=LR_SCHEDULES, default=default, help=help_)
         elif f.name == "mode":
             p.add_argument(flag, choices=MODES, default=default, help=help_)
         else:

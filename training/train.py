@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 from tqdm.auto import tqdm
 
@@ -143,7 +144,8 @@ class ActorWarmupSAC(SAC):
 
 
 def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
-    common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, seed=cfg.seed, device="cpu", verbose=0,
+    lr = cfg.learning_rate if cfg.learning_rate_schedule == "constant" else LinearSchedule(cfg.learning_rate, 0.0, 1.0)
+    common = dict(learning_rate=lr, gamma=cfg.gamma, seed=cfg.seed, device="cpu", verbose=0,
                   tensorboard_log=str(cfg.run_dir / "tb"))  # fmt: skip
     if cfg.algo == "ppo":
         model = PPO(
