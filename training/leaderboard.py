@@ -147,6 +147,15 @@ LEARNERS: dict[str, Learner] = {
         interfaces=("torque",),
     ),
 }
+# the residual learner with its learning rate annealed linearly to 0 over the budget: in the constant-rate runs two
+# of five seeds on noisy peaked at 3.75-5 M robot-steps and then degraded; one probe (noisy, training seed 1,
+# validation episodes) ended at RMS e 0.052 m against 0.061 m at its best constant-rate checkpoint
+LEARNERS["residual_annealed"] = Learner(
+    "residual_annealed",
+    "as residual, the learning rate decayed linearly to 0 over the training budget",
+    {**LEARNERS["residual"].settings, "learning_rate_schedule": "linear"},
+    interfaces=("torque",),
+)
 
 
 @dataclass(frozen=True)
@@ -184,7 +193,8 @@ def _grid_acceptance() -> list[Cell]:
         Cell("paper-torque-5ms-v0", "ippo", tuple(range(5)), m20, 600.0),
     ]
     cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual", tuple(range(5)), m20, 600.0) for s in ("mismatch", "noisy", "slippery")
+        Cell(f"{s}-torque-5ms-v0", "residual_annealed", tuple(range(5)), m20, 600.0)
+        for s in ("mismatch", "noisy", "slippery")
     ]
     return cells
 
@@ -202,15 +212,24 @@ def _grid_full() -> list[Cell]:
 
 def _grid_measured() -> list[Cell]:
     """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in one sitting:
-    IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps, residual PPO on ``mismatch``, ``noisy`` and
-    ``slippery`` at 5 seeds × 10 M, IPPO on the procedural task at 2 seeds × 1.5 M."""
+    IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps; residual PPO with an annealed learning rate on
+    ``noisy``, ``mismatch`` and ``slippery`` at 5 seeds × 10 M; the constant-rate residual learner it replaced
+    at 5 (``noisy``), 4 (``mismatch``) and 2 (``slippery``) seeds × 10 M; IPPO on the procedural task at 2 seeds
+    × 1.5 M."""
     cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 3_000_000, 900.0)]
     cells += [Cell("noisy-torque-5ms-v0", "residual", tuple(range(5)), 10_000_000, 900.0)]
-    # seeds 2-4 of mismatch and slippery were added in a later sitting on a busier machine: their wall-clock
-    # cap is a guard against a hung trial (2400 s), not a budget — every run of this grid trains 10 M robot-steps
-    for s in ("mismatch", "slippery"):
-        cells += [Cell(f"{s}-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
-        cells += [Cell(f"{s}-torque-5ms-v0", "residual", (2, 3, 4), 10_000_000, 2400.0)]
+    # seeds 2-3 of mismatch were added in a later sitting on a busier machine: their wall-clock cap is a guard
+    # against a hung trial (2400 s), not a budget — every run of this grid trains 10 M robot-steps
+    cells += [Cell("mismatch-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
+    cells += [Cell("mismatch-torque-5ms-v0", "residual", (2, 3), 10_000_000, 2400.0)]
+    cells += [Cell("slippery-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
+    # noisy first (the task nearest the goal), then mismatch and slippery seed by seed: Tune starts trials in order
+    cells += [Cell("noisy-torque-5ms-v0", "residual_annealed", tuple(range(5)), 10_000_000, 2400.0)]
+    cells += [
+        Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0)
+        for k in range(5)
+        for s in ("mismatch", "slippery")
+    ]
     cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 1_500_000, 900.0)]
     return cells
 
