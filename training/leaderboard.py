@@ -223,11 +223,13 @@ def _grid_measured() -> list[Cell]:
     cells += [Cell("mismatch-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
     cells += [Cell("mismatch-torque-5ms-v0", "residual", (2, 3), 10_000_000, 2400.0)]
     cells += [Cell("slippery-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
-    # noisy first (the task nearest the goal), then mismatch and slippery seed by seed: Tune starts trials in order
-    cells += [Cell("noisy-torque-5ms-v0", "residual_annealed", tuple(range(5)), 10_000_000, 2400.0)]
+    # noisy first (the task nearest the goal, 5 seeds), then mismatch and slippery seed by seed (Tune starts
+    # trials in order); the sitting ended with the seeds listed here trained (slippery's seed 3 started first)
+    cells += [Cell("noisy-torque-5ms-v0", "residual_annealed", (0, 1, 2, 3, 4), 10_000_000, 2400.0)]
+    cells += [Cell("slippery-torque-5ms-v0", "residual_annealed", (3,), 10_000_000, 2400.0)]
     cells += [
         Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0)
-        for k in range(5)
+        for k in range(3)
         for s in ("mismatch", "slippery")
     ]
     cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 1_500_000, 900.0)]
