@@ -14,17 +14,13 @@ Named policies (:data:`POLICY_NAMES`):
   with its feed-forward) or ``synchronous-offaxle-paper``; each keeps the realisation's own
   feed-forward default and the integral leak unless passed explicitly.
 
-Model files: :func:`load_policy` accepts a path whose suffix has a loader registered with
-:func:`register_policy_loader`; ``.zip`` files trained by ``training.train`` are registered here
-(:func:`baselines.residual.load_model_policy`, which imports stable-baselines3 only when a model is loaded), and
-``.mappo`` files trained by ``training.mappo`` (:func:`baselines.mappo_policy.load_mappo_policy`, which needs
-the ``marl`` extra).
+Loading any policy by name or model file (trained models included) is :func:`evaluation.load_policy`;
+this package holds only the analytic laws. ``baselines.load_policy``, ``baselines.register_policy_loader`` and
+``baselines.POLICY_LOADERS`` still resolve, with a :class:`DeprecationWarning` (:mod:`baselines._forwarders`).
 """
 
 from __future__ import annotations
 
-import os
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -35,10 +31,7 @@ from .gains import GAIN_PRESETS, SyncGains, gain_preset
 from .policy import Policy, RandomPolicy, ZeroPolicy
 from .synchronous import REALISATIONS, SynchronousController
 
-__all__ = [
-    "POLICY_NAMES", "VELOCITY_POLICY_NAMES", "Policy", "SyncGains", "SynchronousController", "make_policy", "load_policy",
-    "register_policy_loader", "POLICY_LOADERS",
-]  # fmt: skip
+__all__ = ["POLICY_NAMES", "VELOCITY_POLICY_NAMES", "Policy", "SyncGains", "SynchronousController", "make_policy"]
 
 #: marks this package as the sync-formation-env one (:mod:`sync_formation_env.companions`)
 __distribution__ = "sync-formation-env"
@@ -52,16 +45,6 @@ VELOCITY_POLICY_NAMES: tuple[str, ...] = ("velocity_tracking",)
 POLICY_NAMES: tuple[str, ...] = ("synchronous", "uncoupled", "zero", "random", *VELOCITY_POLICY_NAMES) + tuple(
     f"{kind}-{real}-{gains}" for kind in ("synchronous", "uncoupled") for real in REALISATIONS for gains in GAIN_PRESETS
 )
-
-#: model-file loaders by file suffix: ``loader(path, config) -> Policy``.
-POLICY_LOADERS: dict[str, Callable[[str, EnvConfig], Policy]] = {}
-
-
-def register_policy_loader(suffix: str, loader: Callable[[str, EnvConfig], Policy]) -> None:
-    """Let :func:`load_policy` open model files ending in ``suffix`` (e.g. ``".zip"``) with ``loader``."""
-    if not suffix.startswith("."):
-        raise ValueError(f"suffix must start with '.', got {suffix!r}")
-    POLICY_LOADERS[suffix.lower()] = loader
 
 
 def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
@@ -96,37 +79,8 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
     raise ValueError(f"unknown policy {name!r}; named policies: {', '.join(POLICY_NAMES)}")
 
 
-def load_policy(spec: str, config: EnvConfig, **kwargs: Any) -> Policy:
-    """A named policy, or a model file whose suffix has a registered loader.
+def __getattr__(name: str) -> Any:
+    """The names that moved to :mod:`evaluation` (:data:`baselines._forwarders.NAMES`; removed in 0.2)."""
+    from ._forwarders import moved
 
-    :raises ValueError: neither a policy name nor a loadable file, with what would be accepted.
-    """
-    if spec in POLICY_NAMES:
-        return make_policy(spec, config, **kwargs)
-    suffix = os.path.splitext(spec)[1].lower()
-    if suffix:
-        if suffix not in POLICY_LOADERS:
-            known = ", ".join(POLICY_LOADERS) or "none registered yet"
-            raise ValueError(f"no loader for model files {suffix!r} ({spec!r}); loaders: {known}")
-        if not os.path.isfile(spec):
-            raise ValueError(f"model file {spec!r} does not exist")
-        return POLICY_LOADERS[suffix](spec, config)
-    raise ValueError(f"unknown policy {spec!r}; named policies: {', '.join(POLICY_NAMES)}, or a model file path")
-
-
-def _load_sb3_model(path: str, config: EnvConfig) -> Policy:
-    from .residual import load_model_policy
-
-    return load_model_policy(path, config)
-
-
-register_policy_loader(".zip", _load_sb3_model)
-
-
-def _load_mappo(path: str, config: EnvConfig) -> Policy:
-    from .mappo_policy import load_mappo_policy
-
-    return load_mappo_policy(path, config)
-
-
-register_policy_loader(".mappo", _load_mappo)
+    return moved("baselines", name)

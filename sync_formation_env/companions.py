@@ -1,10 +1,12 @@
-"""The project's companion packages ``baselines`` and ``training``, and a clear error when another shadows them.
+"""The project's companion packages ``baselines``, ``evaluation`` and ``training``, and a clear error when another
+shadows them.
 
-The distribution installs three top-level packages: ``sync_formation_env`` (a distinct name) and the
-companions ``baselines`` (analytic controllers, evaluation) and ``training`` (RL training). Their names
-are common: OpenAI's ``baselines`` distribution uses the first, and many projects have a folder named
-``training``. Python imports the first one it finds on ``sys.path`` — with ``python -m`` or
-``python -c`` the current folder comes first — so a foreign package can stand in for ours. Each
+The distribution installs four top-level packages: ``sync_formation_env`` (a distinct name) and the
+companions ``baselines`` (analytic controllers), ``evaluation`` (rollouts, metrics, the evaluation
+scripts) and ``training`` (RL training). Their names are common: OpenAI's ``baselines`` distribution uses
+the first, and many projects have a folder named ``evaluation`` or ``training``. Python imports the first
+one it finds on ``sys.path`` — with ``python -m`` or ``python -c`` the current folder comes first — so a
+foreign package can stand in for ours. Each
 companion carries ``__distribution__ = "sync-formation-env"``; :func:`check_companion` imports one and
 raises :class:`ImportError` naming the file that was found instead.
 
@@ -23,7 +25,8 @@ from types import ModuleType
 __all__ = ["DISTRIBUTION", "COMPANIONS", "check_companion", "evaluate", "train", "experiment", "tune"]
 
 DISTRIBUTION = "sync-formation-env"
-COMPANIONS = ("baselines", "training")
+#: the companion packages, each after the ones it imports
+COMPANIONS = ("baselines", "evaluation", "training")
 
 
 def check_companion(name: str) -> ModuleType:
@@ -48,7 +51,7 @@ def check_companion(name: str) -> ModuleType:
 
 
 def _run(companion: str, module: str, argv: list[str] | None) -> None:
-    for name in COMPANIONS if companion == "training" else (companion,):
+    for name in COMPANIONS[: COMPANIONS.index(companion) + 1]:  # the companion and those it imports
         try:
             check_companion(name)
         except ImportError as exc:
@@ -57,8 +60,8 @@ def _run(companion: str, module: str, argv: list[str] | None) -> None:
 
 
 def evaluate(argv: list[str] | None = None) -> None:
-    """``sync-formation-evaluate``: ``python -m baselines.evaluate``, after checking the companions."""
-    _run("baselines", "baselines.evaluate", argv)
+    """``sync-formation-evaluate``: ``python -m evaluation.evaluate``, after checking the companions."""
+    _run("evaluation", "evaluation.evaluate", argv)
 
 
 def train(argv: list[str] | None = None) -> None:

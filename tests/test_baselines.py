@@ -9,12 +9,14 @@ import math
 import numpy as np
 import pytest
 
-import baselines
-from baselines import POLICY_NAMES, load_policy, make_policy, register_policy_loader
+import baselines.policy
+import evaluation
+from baselines import POLICY_NAMES, make_policy
 from baselines.gains import GAIN_PRESETS, SyncGains, ring_laplacian_max_eigenvalue, sampled_step_bound
-from baselines.metrics import episode_metrics
-from baselines.rollout import run_episodes
 from baselines.synchronous import REALISATIONS, SynchronousController
+from evaluation import load_policy, register_policy_loader
+from evaluation.metrics import episode_metrics
+from evaluation.rollout import run_episodes
 from sync_formation_env import Engine, make_config
 from sync_formation_env.env import SyncFormationEnv
 from sync_formation_env.errors import compute_errors
@@ -138,7 +140,7 @@ def test_unknown_policy_and_model_files_fail_clearly(tmp_path):
         with pytest.raises(ValueError, match="does not exist"):
             load_policy(str(tmp_path / "missing.mdl"), cfg)
     finally:
-        baselines.POLICY_LOADERS.pop(".mdl")
+        evaluation.POLICY_LOADERS.pop(".mdl")
     bare = tmp_path / "bare" / "model.zip"  # a .zip without the trainer's config.json beside it
     bare.parent.mkdir()
     bare.write_bytes(b"")
@@ -272,7 +274,7 @@ def test_controller_settings_are_one_validated_serialisable_object():
 def test_evaluation_summary_records_the_controller_that_ran(tmp_path):
     import json as _json
 
-    from baselines.evaluate import main as evaluate_main
+    from evaluation.evaluate import main as evaluate_main
 
     evaluate_main(["--policy", "uncoupled", "zero", "--seeds", "1", "--steps", "3", "--no-figures", "--no-progress",
                    "--out", str(tmp_path / "r")])  # fmt: skip

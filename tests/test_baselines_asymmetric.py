@@ -8,8 +8,8 @@ import pytest
 
 from baselines import make_policy
 from baselines.coupling_analysis import realised_coupling_min_eigenvalue, startup_sync_lower_bound
-from baselines.metrics import episode_metrics
-from baselines.rollout import run_episodes
+from evaluation.metrics import episode_metrics
+from evaluation.rollout import run_episodes
 from sync_formation_env import make_config
 from sync_formation_env.formation import evaluate_formation
 

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baselines.evaluate import parse_seeds
-from baselines.metrics import METRIC_NAMES, episode_metrics, summarise
-from baselines.rollout import Trace
+from evaluation.evaluate import parse_seeds
+from evaluation.metrics import METRIC_NAMES, episode_metrics, summarise
+from evaluation.rollout import Trace
 from sync_formation_env import make_config, scenario_names
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,7 +23,7 @@ REQUIRED = ("policy", "scenario", "rms_position_error", "peak_position_error", "
 
 def _run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "baselines.evaluate", *args], cwd=ROOT, capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "evaluation.evaluate", *args], cwd=ROOT, capture_output=True, text=True, timeout=120
     )
 
 
@@ -180,9 +180,9 @@ def test_parse_seeds_names_what_is_wrong():
 
 def test_figures_of_a_model_file_are_named_by_its_folder_and_stem(tmp_path):
     """A model path's slashes must not reach the figure names (they did: FileNotFoundError after the run)."""
-    from baselines import POLICY_LOADERS, register_policy_loader
-    from baselines.evaluate import evaluate, figure_tag
     from baselines.policy import ZeroPolicy
+    from evaluation import POLICY_LOADERS, register_policy_loader
+    from evaluation.evaluate import evaluate, figure_tag
 
     pytest.importorskip("matplotlib")
     model = tmp_path / "runs" / "my_run" / "model.fake"
@@ -205,7 +205,7 @@ _WITHOUT = """
 import sys
 for name in {blocked!r}:
     sys.modules[name] = None  # import of it fails as if it were not installed
-from baselines.evaluate import main
+from evaluation.evaluate import main
 sys.exit(main({argv!r}))
 """
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("sync_formation_env", "baselines", "training", "benchmarks")
+PACKAGES = ("sync_formation_env", "baselines", "evaluation", "training", "benchmarks")
 OPTIONAL = {"training": "stable_baselines3", "benchmarks": "tqdm"}  # extras a package's scripts import
 
 
@@ -48,7 +48,7 @@ def _parser_of(module: str, monkeypatch) -> argparse.ArgumentParser:
 
 
 def test_every_script_is_found():
-    assert {"baselines.evaluate", "training.train", "sync_formation_env", "baselines.coupling_analysis"} <= set(
+    assert {"evaluation.evaluate", "training.train", "sync_formation_env", "baselines.coupling_analysis"} <= set(
         _script_modules()
     )
 

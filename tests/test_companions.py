@@ -50,3 +50,16 @@ def test_the_console_entry_runs_the_command():
     proc = subprocess.run([sys.executable, "-c", "from sync_formation_env.companions import evaluate; evaluate(['--help'])"],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 0 and proc.stdout.startswith("usage:"), proc.stderr
+
+
+def test_a_foreign_evaluation_in_the_current_folder_is_named(tmp_path):
+    proc = _shadowed(tmp_path, "evaluation", "import training")
+    assert proc.returncode != 0
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("ImportError: the package 'evaluation' imported from") and str(tmp_path) in last, last
+
+
+def test_the_evaluation_entry_checks_evaluation_too(tmp_path):
+    proc = _shadowed(tmp_path, "evaluation", "from sync_formation_env.companions import evaluate; evaluate(['--help'])")
+    assert proc.returncode != 0
+    assert proc.stderr.startswith("error: the package 'evaluation' imported from"), proc.stderr

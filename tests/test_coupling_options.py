@@ -177,8 +177,8 @@ def test_least_change_synchronisation_shrinks_eps_without_raising_the_position_e
 def test_reference_shift_lowers_the_sync_error_after_the_start_up_on_asymmetric():
     """The measured result of docs/synchronisation.md (`reference` on `asymmetric`, unlimited torque):
     after the start-up RMS ε 0.0158 against 0.0207 m, RMS e 0.0156 against 0.0204 m."""
-    from baselines.metrics import episode_metrics
-    from baselines.rollout import run_episodes
+    from evaluation.metrics import episode_metrics
+    from evaluation.rollout import run_episodes
 
     cfg = make_config("asymmetric", torque_limit=math.inf, action_mode="physical")
     gains = dataclasses.replace(gain_preset("default").uncoupled(), k_ref=0.1, k_ref_power=1.0)

@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import training.experiment as experiment  # noqa: E402
-from baselines.rollout import run_episodes as real_run_episodes  # noqa: E402
+from evaluation.rollout import run_episodes as real_run_episodes  # noqa: E402
 
 SHIPPED = Path(__file__).resolve().parents[1] / "models" / "ppo_residual_mismatch"
 VAL, TEST = [3_000_000, 3_000_001], [2_000_000, 2_000_001, 2_000_002]

@@ -21,7 +21,7 @@ def _fake_result(rms, n=4, policy="x", task=TASK):
          "peak_sync_error": 0.2, "terminated": 0.0, "return": -10.0}
         for k in range(n)
     ]  # fmt: skip
-    from baselines.metrics import METRIC_NAMES, summarise
+    from evaluation.metrics import METRIC_NAMES, summarise
 
     summary = summarise([{**{m: 0.0 for m in METRIC_NAMES}, **e} for e in eps])
     return {"task": task, "policy": policy, "split": "test", "control_dt": 0.05, "interface": "velocity",

@@ -1,4 +1,4 @@
-"""MAPPO through TorchRL (``training.mappo``, ``baselines.mappo_policy``): the TorchRL environment, a smoke
+"""MAPPO through TorchRL (``training.mappo``, ``training.mappo_policy``): the TorchRL environment, a smoke
 training whose saved policy loads and evaluates on a task, and the CLI's errors."""
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ import pytest
 torch = pytest.importorskip("torch", reason="MAPPO needs the marl extra (torch, torchrl)")
 pytest.importorskip("torchrl", reason="MAPPO needs the marl extra: pip install 'sync-formation-env[marl]'")
 
-from baselines import load_policy  # noqa: E402
-from baselines.mappo_policy import GROUP  # noqa: E402
-from baselines.task_eval import evaluate_on_task  # noqa: E402
+from evaluation import load_policy  # noqa: E402
+from evaluation.task_eval import evaluate_on_task  # noqa: E402
 from sync_formation_env.tasks import make_task  # noqa: E402
 from training.mappo import TRAIN_SEED_OFFSET, MappoConfig, TaskTorchRLEnv, main, train  # noqa: E402
+from training.mappo_policy import GROUP  # noqa: E402
 
 TASK = "paper-vel-50ms-v0"
 

@@ -1,4 +1,4 @@
-"""The open-loop oracle of baselines.oracle: its premise (robots independent) and its result (never worse)."""
+"""The open-loop oracle of evaluation.oracle: its premise (robots independent) and its result (never worse)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("scipy", reason="the oracle needs scipy (the 'ray' extra)")
 
-from baselines.oracle import _rollout, main, oracle_episode  # noqa: E402
+from evaluation.oracle import _rollout, main, oracle_episode  # noqa: E402
 from sync_formation_env.tasks import make_task  # noqa: E402
 
 

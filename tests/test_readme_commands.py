@@ -190,7 +190,7 @@ def _expected_files(argv: list[str], cwd: Path) -> list[Path]:
     mod, args = _module(argv), argv[3:]
     if "--help" in args or "-h" in args:
         return []
-    if mod == "baselines.evaluate":
+    if mod == "evaluation.evaluate":
         out = cwd / _flag(args, "--out", "results/eval")[0]
         files = [out / f for f in ("summary.md", "summary.json", "episodes.csv", "episodes.json")]
         if "--no-figures" not in args:
@@ -300,7 +300,7 @@ def _page(name: str) -> str:
 def test_the_readme_has_commands_and_marks_the_slow_ones():
     assert len(COMMANDS) >= 10
     texts = [c.text for c in COMMANDS]
-    for needed in ("python -m baselines.evaluate --scenario paper --out results/paper", "models/ppo_residual_mismatch",
+    for needed in ("python -m evaluation.evaluate --scenario paper --out results/paper", "models/ppo_residual_mismatch",
                    "python -m baselines.coupling_analysis", "python -m sync_formation_env"):  # fmt: skip
         assert any(needed in t for t in texts), needed
     train = [c for c in COMMANDS if "python -m training.train --scenario" in c.text]
@@ -339,7 +339,7 @@ def _table_after(text: str, anchor: str) -> list[list[str]]:
 
 
 def test_baseline_page_main_table_has_the_columns_summary_md_writes(tmp_path):
-    proc = _run(["python", "-m", "baselines.evaluate", "--seeds", "1", "--steps", "3", "--no-figures",
+    proc = _run(["python", "-m", "evaluation.evaluate", "--seeds", "1", "--steps", "3", "--no-figures",
                  "--no-progress", "--out", "res"], tmp_path)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     written = _table_after((tmp_path / "res" / "summary.md").read_text(), "| policy")

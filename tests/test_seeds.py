@@ -2,8 +2,8 @@
 
 import pytest
 
-import baselines.evaluate as evaluate_cli
-from baselines.evaluate import parse_seeds
+import evaluation.evaluate as evaluate_cli
+from evaluation.evaluate import parse_seeds
 from sync_formation_env.seeds import (
     DEFAULT_EVAL_SEEDS,
     MAX_TRAIN_SEEDS,

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from baselines.sync_study import CANDIDATES, STUDY_RANGES, _summarise, study_formations
+from evaluation.sync_study import CANDIDATES, STUDY_RANGES, _summarise, study_formations
 from sync_formation_env.procedural import is_symmetric
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,7 +75,7 @@ def test_every_candidate_pairs_a_law_with_its_zero_coupling_ablation():
 
 def test_cli_smoke_run(tmp_path):
     out = tmp_path / "s"
-    cmd = [sys.executable, "-m", "baselines.sync_study", "--draws", "1", "--steps", "120", "--startup-time", "0.3",
+    cmd = [sys.executable, "-m", "evaluation.sync_study", "--draws", "1", "--steps", "120", "--startup-time", "0.3",
            "--candidates", "default", "reference", "--out", str(out), "--no-progress"]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
@@ -92,9 +92,9 @@ def test_cli_smoke_run(tmp_path):
 
 def test_stacked_batch_equals_separate_runs():
     from baselines import make_policy
-    from baselines.metrics import episode_metrics
-    from baselines.rollout import run_episodes
-    from baselines.sync_study import _limited, _metrics_many
+    from evaluation.metrics import episode_metrics
+    from evaluation.rollout import run_episodes
+    from evaluation.sync_study import _limited, _metrics_many
     from sync_formation_env import make_config
 
     cfg = _limited(make_config("asymmetric"), 50.0)
@@ -107,7 +107,7 @@ def test_stacked_batch_equals_separate_runs():
 
 
 def test_ratio_counts_a_missing_coupled_metric_as_the_worst_and_rows_resummarise(tmp_path):
-    from baselines.sync_study import _ratio, resummarise
+    from evaluation.sync_study import _ratio, resummarise
 
     assert _ratio(0.5, 1.0) == 0.5 and _ratio(math.nan, 1.0) == math.inf and math.isnan(_ratio(1.0, math.nan))
     inf = math.inf

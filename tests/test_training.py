@@ -10,11 +10,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from baselines import load_policy, make_policy  # noqa: E402
-from baselines.residual import compose_residual  # noqa: E402
-from baselines.rollout import run_episodes  # noqa: E402
+from baselines import make_policy  # noqa: E402
+from evaluation import load_policy  # noqa: E402
+from evaluation.rollout import run_episodes  # noqa: E402
 from sync_formation_env.vector import BatchedEnv  # noqa: E402
 from training.config import TrainConfig, build_parser, parse_args  # noqa: E402
+from training.residual import compose_residual  # noqa: E402
 from training.residual_env import ResidualBatchedEnv  # noqa: E402
 from training.train import train  # noqa: E402
 
@@ -175,7 +176,7 @@ def _state_policy(x):
 
 
 def _hold_setting():
-    from baselines.residual import ModelPolicy
+    from training.model_policy import ModelPolicy
 
     cfg = BatchedEnv(1, "paper", horizon=0.5, init_position_noise=0.05, max_position_error=0.34).config
 

@@ -35,10 +35,10 @@ from typing import Any
 
 import numpy as np
 
-from baselines import load_policy
-from baselines.evaluate import parse_seeds
-from baselines.metrics import episode_metrics, t_half_width
-from baselines.rollout import run_episodes
+from evaluation import load_policy
+from evaluation.evaluate import parse_seeds
+from evaluation.metrics import episode_metrics, t_half_width
+from evaluation.rollout import run_episodes
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.scenarios import make_config, scenario_names
 from sync_formation_env.seeds import TEST_SEEDS, VALIDATION_SEEDS, check_disjoint_from_training
@@ -128,7 +128,7 @@ def _stage_checkpoint(ckpt: Path) -> None:
     """Give a checkpoint the ``config.json`` and ``obs_rms.npz`` that loading a model expects beside it."""
     import shutil
 
-    from baselines.residual import OBS_RMS_FILE
+    from .residual import OBS_RMS_FILE
 
     run = ckpt.parent.parent
     steps = ckpt.stem.split("_")[1]

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from baselines import make_policy
-from baselines.rollout import run_episodes
+from evaluation.rollout import run_episodes
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.seeds import VALIDATION_SEEDS
 

@@ -42,8 +42,8 @@ from typing import Any
 import numpy as np
 
 from baselines import POLICY_NAMES, VELOCITY_POLICY_NAMES
-from baselines.metrics import t_half_width
-from baselines.task_eval import evaluate_on_task
+from evaluation.metrics import t_half_width
+from evaluation.task_eval import evaluate_on_task
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.tasks import make_task, task_ids
 

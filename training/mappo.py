@@ -5,7 +5,7 @@ critic on the global state ``env.state()``.
 
 The algorithm is TorchRL's: ``Collector`` (rollouts), ``ClipPPOLoss`` (clipped surrogate, value loss,
 entropy bonus), ``GAE`` (advantages), ``ReplayBuffer`` with a sampler without replacement (minibatches);
-the networks are in :mod:`baselines.mappo_policy`. The environment side is :class:`TaskTorchRLEnv`, a TorchRL
+the networks are in :mod:`training.mappo_policy`. The environment side is :class:`TaskTorchRLEnv`, a TorchRL
 ``EnvBase`` over the task's batched engine (``task.batched_env(B)``: the same physics as ``parallel_env()``,
 stepped ``B`` environments at a time) with the key layout of TorchRL's ``PettingZooWrapper`` on the task's
 ``parallel_env()`` (group ``"robot"``, ``("robot", "observation")``, ``("robot", "action")``,
@@ -18,8 +18,8 @@ test seed); torch is seeded with ``seed``.
 
 Outputs under ``<out>/<name>/`` (``name`` defaults to ``mappo_<task>_s<seed>``): ``config.json``,
 ``progress.csv`` (learning curve: robot-steps, wall-clock, the finished training episodes' mean errors and
-the losses), ``policy.mappo`` (the actor, loadable by ``baselines.load_policy`` / ``baselines.evaluate
---policy`` / ``baselines.task_eval``) and ``summary.json`` (``robot_steps``, ``wall_s``, ...).
+the losses), ``policy.mappo`` (the actor, loadable by ``evaluation.load_policy`` / ``evaluation.evaluate
+--policy`` / ``evaluation.task_eval``) and ``summary.json`` (``robot_steps``, ``wall_s``, ...).
 """
 
 from __future__ import annotations
@@ -38,10 +38,11 @@ from typing import Any
 
 import numpy as np
 
-from baselines.mappo_policy import FORMAT_VERSION, GROUP, POLICY_SUFFIX, build_actor, build_critic
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.observation import OBS_DIM
 from sync_formation_env.tasks import Task, make_task, task_ids
+
+from .mappo_policy import FORMAT_VERSION, GROUP, POLICY_SUFFIX, build_actor, build_critic
 
 __all__ = ["MappoConfig", "TaskTorchRLEnv", "TRAIN_SEED_OFFSET", "train", "parse_args", "main"]
 

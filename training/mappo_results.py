@@ -3,7 +3,7 @@
     python -m training.mappo_results runs/mappo_paper/mappo_paper-vel-50ms-v0_s* --out docs/results/mappo_paper.json
 
 For each run folder (``training.mappo`` output): its ``policy.mappo`` on the task's test episodes, once,
-deterministic (:func:`baselines.task_eval.evaluate_on_task`), with the run's ``robot_steps`` and ``wall_s``
+deterministic (:func:`evaluation.task_eval.evaluate_on_task`), with the run's ``robot_steps`` and ``wall_s``
 from ``summary.json``; the validation episodes too, reported apart. The analytic references
 (``--references``) are evaluated on the same splits for context.
 """
@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.task_eval import evaluate_on_task
+from evaluation.task_eval import evaluate_on_task
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.tasks import make_task
 

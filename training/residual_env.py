@@ -12,7 +12,7 @@ reset automatically (``infos["reset_mask"]``) the controller's state for it is c
 
 **Hold.** With ``hold = k`` one call of :meth:`ResidualBatchedEnv.step` (one learner step) applies
 the residual for ``k`` control steps of every environment, through the same per-environment phase
-as evaluation (:class:`baselines.residual.ResidualHold`: new residuals at steps ``0, k, 2k, …`` of
+as evaluation (:class:`training.residual.ResidualHold`: new residuals at steps ``0, k, 2k, …`` of
 each episode). An environment whose episode ends after ``j < k`` of those steps reports that end
 (its rewards summed over the ``j`` steps); the steps the others still take are idle for it and then
 it starts its next episode afresh (:meth:`~sync_formation_env.vector.BatchedEnv.restart`), so its next
@@ -35,8 +35,9 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from baselines.residual import ResidualHold, augment_observation, compose_residual
 from sync_formation_env.vector import BatchedEnvLike
+
+from .residual import ResidualHold, augment_observation, compose_residual
 
 __all__ = ["ResidualBatchedEnv"]
 

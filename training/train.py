@@ -32,11 +32,11 @@ from stable_baselines3.common.vec_env import VecNormalize
 from tqdm.auto import tqdm
 
 from baselines import make_policy
-from baselines.residual import OBS_RMS_FILE
 from sync_formation_env.seeds import TRAIN_SEED_OFFSET, training_stream_seeds
 from sync_formation_env.vector import BatchedEnv
 
 from .config import TrainConfig, parse_args
+from .residual import OBS_RMS_FILE
 from .residual_env import ResidualBatchedEnv
 from .vec_env import SyncFormationVecEnv
 

@@ -148,9 +148,9 @@ def evaluate_run(run_dir: Path, cfg: TrainConfig, spec: EvalSpec) -> dict[str, f
     """
     import numpy as np
 
-    from baselines import load_policy
-    from baselines.metrics import episode_metrics
-    from baselines.rollout import run_episodes
+    from evaluation import load_policy
+    from evaluation.metrics import episode_metrics
+    from evaluation.rollout import run_episodes
     from sync_formation_env.scenarios import make_config
 
     settings = {} if spec.horizon is None else {"horizon": spec.horizon}
@@ -505,7 +505,7 @@ def format_table(rows: list[dict[str, Any]], extra: Sequence[str] = ()) -> str:
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from baselines.evaluate import parse_seeds
+    from evaluation.evaluate import parse_seeds
 
     p = argparse.ArgumentParser(prog="python -m training.tune_runner", description=__doc__,
                                 formatter_class=DefaultsHelpFormatter)  # fmt: skip

@@ -1,6 +1,6 @@
 """Wall-clock cost of the baseline: a full episode of environment + synchronous controller.
 
-``python -m baselines.benchmark`` times, on the ``paper`` scenario (10 s = 2000 steps):
+``python -m benchmarks.baseline_episode`` times, on the ``paper`` scenario (10 s = 2000 steps):
 
 * the batched engine with ``B = 1`` (one episode) and with ``B = --batch`` (per episode),
 * the PettingZoo environment (dict API, ``B = 1``),
@@ -15,12 +15,11 @@ import time
 
 import numpy as np
 
+from baselines import make_policy
+from evaluation.rollout import run_episodes
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.env import SyncFormationEnv
 from sync_formation_env.scenarios import make_config
-
-from . import make_policy
-from .rollout import run_episodes
 
 __all__ = ["main", "time_engine_episode", "time_pettingzoo_episode"]
 
@@ -49,7 +48,7 @@ def time_pettingzoo_episode(scenario: str, policy: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m baselines.benchmark", description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(prog="python -m benchmarks.baseline_episode", description=__doc__.split("\n\n")[0],
                                 formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--scenario", default="paper", help="scenario preset")
     p.add_argument("--policy", default="synchronous", help="named policy")

@@ -1,0 +1,106 @@
+"""Evaluate a policy on a task of the suite (:mod:`sync_formation_env.tasks`) with its own seeds.
+
+The analytic torque laws (``synchronous``, ``uncoupled``, ``zero``, ...) run on the task's
+:meth:`~sync_formation_env.tasks.Task.reference_config` — torque actions every 5 ms, the same physics,
+reset noise and seeds — and velocity laws (``velocity_tracking``) and learned models on the task itself. The metrics (:mod:`evaluation.metrics`) are computed on the physical trajectory, so both are
+ranked on the same footing.
+
+    python -m evaluation.task_eval --task paper-vel-50ms-v0 --policy uncoupled runs/x/model.zip --split validation
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from baselines import POLICY_NAMES, VELOCITY_POLICY_NAMES
+from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env.tasks import Task, make_task, task_ids
+
+from .metrics import episode_metrics, summarise
+from .registry import load_policy
+from .rollout import run_episodes
+
+__all__ = ["SPLITS", "evaluate_on_task", "split_seeds", "main"]
+
+SPLITS = ("validation", "test", "train_formations")
+
+
+def split_seeds(task: Task, split: str) -> tuple[int, ...]:
+    """The episode seeds of ``split`` of ``task``."""
+    return tuple(s for _, s in task.episodes(split))
+
+
+def evaluate_on_task(
+    task: str | Task, policy: str, split: str = "validation", *, max_episodes: int | None = None
+) -> dict[str, Any]:
+    """Run ``policy`` (a policy name or a model path) on the episodes of ``split`` of ``task``.
+
+    :param split: ``"validation"``, ``"test"`` or, on a procedural task, ``"train_formations"``.
+    :param max_episodes: use only the first ``K`` episodes of the split (smoke runs).
+    :returns: ``{"task", "policy", "split", "control_dt", "interface", "seeds", "episodes": [metrics per
+        episode], "summary": {metric: {"mean", "ci95", "n"}}}``.
+    """
+    t = task if isinstance(task, Task) else make_task(task)
+    torque_law = policy in POLICY_NAMES and policy not in VELOCITY_POLICY_NAMES
+    pairs = t.episodes(split, reference=torque_law)
+    if max_episodes is not None:
+        if isinstance(max_episodes, bool) or not isinstance(max_episodes, int) or max_episodes < 1:
+            raise ValueError(f"max_episodes must be an integer >= 1, got {max_episodes!r}")
+        pairs = pairs[:max_episodes]
+    eps: list[dict[str, float]] = []
+    k = 0
+    while k < len(pairs):  # one batch per run of episodes with the same settings
+        cfg, j = pairs[k][0], k
+        while j < len(pairs) and pairs[j][0] is cfg:
+            j += 1
+        eps += episode_metrics(run_episodes(cfg, load_policy(policy, cfg), [s for _, s in pairs[k:j]]))
+        k = j
+    cfg = pairs[0][0]
+    return {
+        "task": t.id,
+        "policy": policy,
+        "split": split,
+        "control_dt": cfg.control_dt,
+        "interface": cfg.action_interface,
+        "seeds": [s for _, s in pairs],
+        "episodes": eps,
+        "summary": summarise(eps),
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m evaluation.task_eval",
+        description="Evaluate policies on a task of the suite, on its validation or test episodes.",
+        formatter_class=DefaultsHelpFormatter,
+    )
+    p.add_argument("--task", required=True, help=f"task id: {', '.join(task_ids())}")
+    p.add_argument("--policy", nargs="+", default=["zero", "uncoupled", "synchronous"], help="names or model files")
+    p.add_argument("--split", choices=SPLITS, default="validation", help="which episode seeds")
+    p.add_argument("--max-episodes", type=int, default=None, help="use only the first K episodes of the split")
+    p.add_argument("--json", default=None, help="also write the results to this JSON file")
+    args = p.parse_args(argv)
+    try:
+        results = [evaluate_on_task(args.task, pol, args.split, max_episodes=args.max_episodes) for pol in args.policy]
+    except ValueError as exc:
+        p.error(str(exc))
+    shown = ("rms_position_error", "final_position_error", "rms_sync_error", "terminated")
+    print("| policy | " + " | ".join(shown) + " |")
+    print("|---" * (len(shown) + 1) + "|")
+    for r in results:
+        cells = [f"{r['summary'][k]['mean']:.4g} ± {r['summary'][k]['ci95']:.2g}" for k in shown]
+        print(f"| {r['policy']} | " + " | ".join(cells) + " |")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=1, default=lambda x: x.tolist() if isinstance(x, np.ndarray) else str(x))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
