@@ -1,0 +1,183 @@
+"""The leaderboard's learners and grids: what :mod:`training.leaderboard` trains, on which tasks, for how long.
+
+:data:`LEARNERS` are the reference learners (their hyper-parameters are documented in docs/leaderboard.md),
+:class:`Cell` is one learner on one task with its training seeds and budget, and :data:`GRIDS` names the
+grids of cells that ``python -m training.leaderboard --grid`` runs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from sync_formation_env.tasks import make_task, task_ids
+
+__all__ = ["Learner", "LEARNERS", "Cell", "GRIDS"]
+
+
+@dataclass(frozen=True)
+class Learner:
+    """A reference learner: its training settings (the same on every task unless the task forbids them).
+
+    :param name: row name in the leaderboard.
+    :param description: one line for the docs.
+    :param settings: :class:`~training.config.TrainConfig` fields.
+    :param interfaces: the action interfaces it can train on.
+    :param per_interface: settings that differ by action interface (``{"velocity": {...}}``).
+    :param discount_horizon_s: look-ahead of the discount [s] (``None``: ``gamma`` as in ``settings``).
+    :param gae_horizon_s: look-ahead of GAE's ``λ`` [s] (``None``: ``gae_lambda`` as in ``settings``).
+    :param exploration_hold_s: per action interface, how long the exploration noise is held [s]: gSDE with
+        its noise redrawn every ``round(hold / control_dt)`` control steps where that is more than one.
+    """
+
+    name: str
+    description: str
+    settings: dict[str, Any] = field(default_factory=dict)
+    interfaces: tuple[str, ...] = ("torque", "velocity")
+    per_interface: dict[str, dict[str, Any]] = field(default_factory=dict)
+    discount_horizon_s: float | None = 5.0
+    gae_horizon_s: float | None = 1.0
+    exploration_hold_s: dict[str, float] = field(default_factory=dict)
+
+    def settings_for(self, interface: str, control_dt: float) -> dict[str, Any]:
+        """The training settings on a task with action interface ``interface`` and policy step ``control_dt``.
+
+        With ``discount_horizon_s`` (``gae_horizon_s``) set, ``γ = 1 − control_dt / horizon`` (and GAE's
+        ``λ`` likewise): the same look-ahead in seconds at every control rate (5 s: γ = 0.99 at 50 ms,
+        0.999 at 5 ms — a fixed γ = 0.99 at 5 ms would see 0.5 s ahead). A residual held ``k`` control
+        steps makes one learner step ``k·control_dt`` long.
+        """
+        out = {**self.settings, **self.per_interface.get(interface, {})}
+        if out.get("mode") == "residual":  # a learner step spans the residual hold
+            control_dt = control_dt * int(out.get("residual_hold", 1))
+        if self.discount_horizon_s is not None:
+            out["gamma"] = 1.0 - control_dt / self.discount_horizon_s
+        if self.gae_horizon_s is not None:
+            out["gae_lambda"] = 1.0 - control_dt / self.gae_horizon_s
+        hold = self.exploration_hold_s.get(interface)
+        if hold is not None and round(hold / control_dt) > 1:
+            out["sde_sample_freq"] = round(hold / control_dt)
+        return out
+
+
+#: the learners; hyper-parameters documented in docs/leaderboard.md
+LEARNERS: dict[str, Learner] = {
+    "ippo": Learner(
+        "ippo",
+        "PPO from scratch, one policy shared by every robot (independent learners, parameter sharing; SB3)",
+        {
+            "algo": "ppo",
+            "mode": "scratch",
+            "num_envs": 32,
+            "batch_size": 4096,
+            "n_steps": 128,
+            "n_epochs": 5,
+            "learning_rate": 3e-4,
+            "net_arch": [64, 64],
+        },
+        # exploration scaled to the plant: σ = 0.37 of the limits on both interfaces; on torques the noise is
+        # held 50 ms (gSDE), since the plant integrates a torque twice and averages i.i.d. 5 ms draws away
+        # (docs/tasks.md, the probes)
+        per_interface={"velocity": {"log_std_init": -1.0}, "torque": {"log_std_init": -1.0, "n_steps": 256}},
+        exploration_hold_s={"torque": 0.05},
+    ),
+    "residual": Learner(
+        "residual",
+        "PPO residual over the task's best torque law (zero-initialised, held 10 control steps; SB3)",
+        # a learner step spans 10 robot-steps, so rollouts are short (32 learner steps of 64 slots per update,
+        # 10 epochs) to update as often per robot-step as IPPO; alpha = 0.5: the residual may move each wheel
+        # torque by up to half the limit (the best law leaves the torque unsaturated while its error peaks)
+        {
+            "algo": "ppo",
+            "mode": "residual",
+            "num_envs": 16,
+            "batch_size": 2048,
+            "n_steps": 32,
+            "n_epochs": 10,
+            "learning_rate": 3e-4,
+            "net_arch": [64, 64],
+            "log_std_init": -1.0,
+            "residual_hold": 10,
+            "alpha": 0.5,
+        },
+        interfaces=("torque",),
+    ),
+}
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell of a grid: a learner on a task, with its training seeds and budget.
+
+    :param task: task id.
+    :param learner: a :data:`LEARNERS` name.
+    :param seeds: training seeds.
+    :param robot_steps: training budget per seed [robot-steps].
+    :param time_budget_s: wall-clock cap per seed [s] (``inf``: none).
+    """
+
+    task: str
+    learner: str
+    seeds: tuple[int, ...]
+    robot_steps: int
+    time_budget_s: float = math.inf
+
+    def __post_init__(self) -> None:
+        make_task(self.task)  # raises for an unknown id
+        if self.learner not in LEARNERS:
+            raise ValueError(f"unknown learner {self.learner!r}; learners: {', '.join(LEARNERS)}")
+        iface = make_task(self.task).config.action_interface
+        if iface not in LEARNERS[self.learner].interfaces:
+            raise ValueError(f"learner {self.learner!r} cannot train on {self.task!r} ({iface} actions)")
+        if not self.seeds or self.robot_steps < 1:
+            raise ValueError(f"a cell needs training seeds and a budget >= 1, got {self.seeds!r}, {self.robot_steps}")
+
+
+def _grid_acceptance() -> list[Cell]:
+    m20 = 20_000_000
+    cells = [
+        Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), m20, 600.0),
+        Cell("paper-torque-5ms-v0", "ippo", tuple(range(5)), m20, 600.0),
+    ]
+    cells += [
+        Cell(f"{s}-torque-5ms-v0", "residual", tuple(range(5)), m20, 600.0) for s in ("mismatch", "noisy", "slippery")
+    ]
+    return cells
+
+
+def _grid_full() -> list[Cell]:
+    cells = _grid_acceptance()
+    done = {(c.task, c.learner) for c in cells}
+    for tid in task_ids():
+        iface = make_task(tid).config.action_interface
+        for name, learner in LEARNERS.items():
+            if iface in learner.interfaces and (tid, name) not in done:
+                cells.append(Cell(tid, name, (0, 1, 2), 20_000_000, 600.0))
+    return cells
+
+
+def _grid_measured() -> list[Cell]:
+    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in one sitting:
+    IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps, residual PPO on ``mismatch``, ``noisy`` and
+    ``slippery`` at 5 seeds × 10 M, IPPO on the procedural task at 2 seeds × 1.5 M."""
+    cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 3_000_000, 900.0)]
+    cells += [Cell("noisy-torque-5ms-v0", "residual", tuple(range(5)), 10_000_000, 900.0)]
+    # seeds 2-4 of mismatch and slippery were added in a later sitting on a busier machine: their wall-clock
+    # cap is a guard against a hung trial (2400 s), not a budget — every run of this grid trains 10 M robot-steps
+    for s in ("mismatch", "slippery"):
+        cells += [Cell(f"{s}-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
+        cells += [Cell(f"{s}-torque-5ms-v0", "residual", (2, 3, 4), 10_000_000, 2400.0)]
+    cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 1_500_000, 900.0)]
+    return cells
+
+
+#: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about two hours
+#: on two cores), ``acceptance`` (the rows the benchmark's goals are judged on: 20 M robot-steps, 5 seeds),
+#: ``full`` (every task × every learner that fits it)
+GRIDS: dict[str, Any] = {
+    "smoke": lambda: [Cell("paper-vel-50ms-v0", "ippo", (0, 1), 4096)],
+    "measured": _grid_measured,
+    "acceptance": _grid_acceptance,
+    "full": _grid_full,
+}

@@ -1,0 +1,169 @@
+"""The leaderboard's outputs: rows aggregated over training seeds, the Markdown table, the marl-eval JSON and
+the learning curves (:mod:`training.leaderboard` runs the grid; this module only turns results into files).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evaluation.metrics import t_half_width
+from sync_formation_env.tasks import make_task
+
+__all__ = ["ROW_METRICS", "aggregate", "markdown_table", "marl_eval_json", "plot_curves", "write_outputs"]
+
+#: metrics of a leaderboard row (means over the test episodes, then over training seeds)
+ROW_METRICS = ("rms_position_error", "rms_sync_error", "final_position_error", "peak_sync_error", "terminated")
+
+
+def _row(task_id: str, policy: str, learner: str, per_seed: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
+    t = make_task(task_id)
+    row: dict[str, Any] = {"task": task_id, "policy": policy, "learner": learner, **extra}
+    for m in ROW_METRICS:
+        if len(per_seed) == 1:  # one law or one seed: the interval is over episodes
+            row[m] = per_seed[0]["summary"][m]["mean"]
+            row[f"{m}_ci95"] = per_seed[0]["summary"][m]["ci95"]
+        else:
+            x = np.array([r["summary"][m]["mean"] for r in per_seed])
+            row[m], row[f"{m}_ci95"] = float(x.mean()), t_half_width(x)
+    row.setdefault("interface", per_seed[0]["interface"] if per_seed else t.config.action_interface)
+    row.setdefault("control_dt", per_seed[0]["control_dt"] if per_seed else t.config.control_dt)
+    row["n_seeds"] = len(per_seed) if learner != "analytic" else 1
+    row["n_episodes"] = len(per_seed[0]["seeds"]) if per_seed else 0
+    return row
+
+
+def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Leaderboard rows: analytic laws per task, then learners (means over training seeds)."""
+    rows: list[dict[str, Any]] = []
+    for task_id, ref in refs.items():
+        best = ref["best"]
+        best_rms = ref["test"][best]["summary"]["rms_position_error"]["mean"]
+        for law, res in ref["test"].items():
+            rows.append(_row(task_id, law, "analytic", [res], robot_steps=0, wall_s=0.0, best_analytic=best))
+        for (tid, learner), runs in learned.items():
+            if tid != task_id:
+                continue
+            tests = [r["test"] for r in runs]
+            row = _row(tid, learner, learner, tests, best_analytic=best,
+                       robot_steps=int(np.mean([r["robot_steps"] for r in runs])),
+                       wall_s=float(np.mean([r["wall_s"] for r in runs])),
+                       train_robot_steps=int(np.mean([r.get("train_robot_steps", r["robot_steps"]) for r in runs])),
+                       base_policy=runs[0].get("base_policy"))  # fmt: skip
+            if all("train_formations" in r for r in runs):
+                x = np.array([r["train_formations"]["summary"]["rms_position_error"]["mean"] for r in runs])
+                row["rms_position_error_train_formations"] = float(x.mean())
+                row["rms_position_error_train_formations_ci95"] = t_half_width(x)
+            rows.append(row)
+        for row in rows:
+            if row["task"] == task_id:
+                row["ratio_to_best_analytic"] = row["rms_position_error"] / best_rms
+    return rows
+
+
+def _rate(r: dict[str, Any]) -> str:
+    """Training robot-steps per second of a learned row (one whole training run over its wall-clock)."""
+    return f"{r.get('train_robot_steps', r['robot_steps']) / r['wall_s']:,.0f}" if r.get("wall_s") else "–"
+
+
+def _fmt(x: float, ci: float) -> str:
+    return f"{x:.4g} ± {ci:.2g}"
+
+
+def markdown_table(rows: list[dict[str, Any]]) -> str:
+    head = ("| task | policy | interface, step | robot-steps | wall [s] | robot-steps/s | seeds | RMS e [m] | × best | "
+            "RMS ε [m] | final e [m] | early end |")  # fmt: skip
+    lines = [head, "|" + "---|" * 12]
+    for r in rows:
+        mark = " (best analytic)" if r["policy"] == r.get("best_analytic") else ""
+        lines.append(
+            f"| `{r['task']}` | {r['policy']}{mark} | {r['interface']}, {r['control_dt'] * 1000:g} ms | "
+            f"{r['robot_steps']:,} | {r['wall_s']:.0f} | {_rate(r)} | {r['n_seeds']} | "
+            f"{_fmt(r['rms_position_error'], r['rms_position_error_ci95'])} | {r['ratio_to_best_analytic']:.2f} | "
+            f"{_fmt(r['rms_sync_error'], r['rms_sync_error_ci95'])} | "
+            f"{_fmt(r['final_position_error'], r['final_position_error_ci95'])} | {r['terminated']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def marl_eval_json(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str, Any]]]) -> dict[str, Any]:
+    """The marl-eval raw-data schema: ``{env: {task: {algo: {run_k: {"step_0": ..., "absolute_metrics": ...}}}}}``.
+
+    Metrics per evaluation episode: ``return`` (the per-robot return) and the negated RMS position and
+    synchronisation errors (marl-eval aggregates as "higher is better"). Analytic laws are algorithms with
+    one run each.
+    """
+    out: dict[str, Any] = {"sync_formation": {}}
+
+    def metrics(res: dict[str, Any]) -> dict[str, list[float]]:
+        eps = res["episodes"]
+        return {
+            "return": [float(e["return"]) for e in eps],
+            "neg_rms_position_error": [-float(e["rms_position_error"]) for e in eps],
+            "neg_rms_sync_error": [-float(e["rms_sync_error"]) for e in eps],
+        }
+
+    for task_id, ref in refs.items():
+        algos: dict[str, Any] = {}
+        for law, res in ref["test"].items():
+            m = metrics(res)
+            algos[law] = {"run_0": {"step_0": {"step_count": 0, **m}, "absolute_metrics": m}}
+        for (tid, learner), runs in learned.items():
+            if tid == task_id:
+                algos[learner] = {
+                    f"run_{k}": {"step_0": {"step_count": r["robot_steps"], "elapsed_time": r["wall_s"],
+                                            **metrics(r["test"])}, "absolute_metrics": metrics(r["test"])}
+                    for k, r in enumerate(runs)
+                }  # fmt: skip
+        out["sync_formation"][task_id] = algos
+    return out
+
+
+def plot_curves(learned: dict[tuple[str, str], list[dict[str, Any]]], path: Path) -> None:
+    """Training curves (mean position error of finished episodes) over robot-steps and over wall-clock."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("learning curves skipped: matplotlib is missing (pip install 'sync-formation-env[viz]')")
+        return
+    import csv
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for (tid, learner), runs in learned.items():
+        for k, r in enumerate(runs):
+            with open(Path(r["run_dir"]) / "progress.csv") as f:
+                data = list(csv.DictReader(f))
+            if not data:
+                continue
+            x = [float(d["timesteps"]) for d in data]
+            w = [float(d["wall_s"]) for d in data]
+            y = [float(d["team_mean_position_error"]) for d in data]
+            label = f"{learner} · {tid}" if k == 0 else None
+            axes[0].plot(x, y, lw=1, alpha=0.8, label=label, color=f"C{list(learned).index((tid, learner)) % 10}")
+            axes[1].plot(w, y, lw=1, alpha=0.8, color=f"C{list(learned).index((tid, learner)) % 10}")
+    for ax, xl in zip(axes, ("robot-steps", "wall-clock [s]"), strict=True):
+        ax.set_xlabel(xl)
+        ax.set_ylabel("training episodes' mean ‖e‖ [m]")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(out: Path, refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str, Any]]]) -> list:
+    """Write leaderboard.json, leaderboard.md, marl_eval.json and learning_curves.png into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    rows = aggregate(refs, learned)
+    (out / "leaderboard.json").write_text(json.dumps(rows, indent=1))
+    (out / "leaderboard.md").write_text(markdown_table(rows) + "\n")
+    (out / "marl_eval.json").write_text(json.dumps(marl_eval_json(refs, learned)))
+    plot_curves(learned, out / "learning_curves.png")
+    return rows
