@@ -5,7 +5,8 @@ as much as one at the top; so does ``importlib.import_module`` with a literal na
 its own package and the ones below it, never one above; there is no cycle between packages, and none
 between modules either (a lazy cycle such as ``package/__init__`` ↔ one of its modules hides an order
 dependence). The deprecated forwarding modules (``baselines._forwarders.MODULES``) and the forwarding
-helper itself are exempt by name: their job is to point at the new homes.
+helper itself are exempt by name: their job is to point at the new homes. No module of the packages above
+the environment is longer than :data:`MAX_LINES`.
 """
 
 from __future__ import annotations
@@ -151,3 +152,14 @@ def test_the_forwarders_exist_and_are_thin():
         path = MODULE_FILES[module]
         assert len(path.read_text().splitlines()) <= 6, f"{module} should only forward"
         assert imports_of(module) == {"baselines._forwarders"}
+
+
+#: the longest a module of the packages above the environment may grow (a longer one is split along its seams)
+MAX_LINES = 450
+
+
+@pytest.mark.parametrize("package", LAYERS[1:])
+def test_no_module_is_too_long(package):
+    long = {m: n for m, p in MODULE_FILES.items() if m.split(".")[0] == package
+            and (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES}  # fmt: skip
+    assert not long, f"modules over {MAX_LINES} lines: {long}"
