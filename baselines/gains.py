@@ -11,6 +11,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from sync_formation_env._validate import check_positive
+
 __all__ = ["SyncGains", "GAIN_PRESETS", "gain_preset", "ring_laplacian_max_eigenvalue", "sampled_step_bound"]
 
 
@@ -58,8 +60,7 @@ class SyncGains:
         object.__setattr__(self, "k_sync", _diag("k_sync", self.k_sync, allow_zero=True))
         for name in ("k_p", "k_v"):
             x = getattr(self, name)
-            if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
-                raise ValueError(f"SyncGains.{name} must be a finite number > 0, got {x!r}")
+            check_positive(f"SyncGains.{name}", x)
         for name in ("k_ref", "k_ref_power"):
             x = getattr(self, name)
             if isinstance(x, bool) or not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):

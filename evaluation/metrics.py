@@ -34,6 +34,8 @@ import math
 
 import numpy as np
 
+from sync_formation_env._validate import check_nonneg, check_positive
+
 from .rollout import Trace
 
 __all__ = ["METRIC_NAMES", "episode_metrics", "summarise", "t_half_width"]
@@ -103,10 +105,8 @@ def episode_metrics(trace: Trace, settle_tol: float = 0.05, startup_time: float 
     :param settle_tol: the error bound [m] of ``settling_time``.
     :param startup_time: ``t_s`` [s] (finite, >= 0) from which the ``*_after_startup`` metrics count.
     """
-    if not (isinstance(settle_tol, (int, float)) and math.isfinite(settle_tol) and settle_tol > 0):
-        raise ValueError(f"settle_tol must be a finite number > 0 m, got {settle_tol!r}")
-    if not (isinstance(startup_time, (int, float)) and math.isfinite(startup_time) and startup_time >= 0):
-        raise ValueError(f"startup_time must be a finite number >= 0 s, got {startup_time!r}")
+    check_positive("settle_tol [m]", settle_tol)
+    check_nonneg("startup_time [s]", startup_time)
     return [_episode(trace, j, settle_tol, float(startup_time)) for j in range(trace.seeds.size)]
 
 

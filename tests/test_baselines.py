@@ -282,3 +282,25 @@ def test_evaluation_summary_records_the_controller_that_ran(tmp_path):
     ctl = rows[0]["controller"]
     assert ctl["settings"]["realisation"] == "heading_scaled" and ctl["gains"]["k_sync"] == [0.0, 0.0]
     assert "controller" not in rows[1]  # zero torques: no controller
+
+
+@pytest.mark.parametrize(
+    "build, match",
+    [
+        (lambda: SyncGains(k_p=True), "SyncGains.k_p must be finite and > 0"),
+        (lambda: SyncGains(k_v=float("inf")), "SyncGains.k_v must be finite and > 0"),
+    ],
+)
+def test_gains_refuse_a_bool_or_an_infinite_number(build, match):
+    with pytest.raises(ValueError, match=match):
+        build()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match", [({"settle_tol": True}, "settle_tol"), ({"startup_time": -1.0}, "startup_time")]
+)
+def test_metrics_refuse_a_bool_or_a_negative_time(kwargs, match):
+    cfg = make_config("paper", horizon=0.05)
+    trace = run_episodes(cfg, make_policy("zero", cfg), [0])
+    with pytest.raises(ValueError, match=match):
+        episode_metrics(trace, **kwargs)

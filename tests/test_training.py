@@ -330,3 +330,14 @@ def test_train_episode_s_cuts_training_episodes_only(tmp_path):
     venv.close()
     with pytest.raises(ValueError, match="train_episode_s"):
         TC(train_episode_s=0.0)
+
+
+def test_the_residual_scale_refuses_a_bool():
+    from training.config import TrainConfig
+    from training.residual_env import ResidualBatchedEnv
+
+    with pytest.raises(ValueError, match="alpha must be finite and > 0"):
+        TrainConfig(alpha=True)
+    env = BatchedEnv(1, "paper", horizon=0.1)
+    with pytest.raises(ValueError, match="alpha must be finite and > 0"):
+        ResidualBatchedEnv(env, make_policy("synchronous", env.config), alpha=True)

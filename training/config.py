@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env._validate import check_positive
 from sync_formation_env.seeds import MAX_TRAIN_SEEDS, TRAIN_SEED_STRIDE
 
 __all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES", "DEFAULT_LOG_STD_INIT"]
@@ -98,8 +99,7 @@ class TrainConfig:
             raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
-        if not (math.isfinite(self.alpha) and self.alpha > 0):
-            raise ValueError(f"alpha must be finite and > 0, got {self.alpha!r}")
+        check_positive("alpha", self.alpha)
         for k in ("residual_hold", "total_timesteps", "num_envs", "torch_threads", "n_steps", "batch_size", "n_epochs",
                   "buffer_size", "gradient_steps", "log_every"):  # fmt: skip
             v = getattr(self, k)

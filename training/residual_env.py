@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from sync_formation_env._validate import check_positive
 from sync_formation_env.vector import BatchedEnvLike
 
 from .residual import ResidualHold, augment_observation, compose_residual
@@ -57,8 +58,7 @@ class ResidualBatchedEnv:
     def __init__(
         self, env: BatchedEnvLike, base: Any, alpha: float = 0.2, observe_base_action: bool = True, hold: int = 1
     ) -> None:
-        if not (np.isfinite(alpha) and alpha > 0):
-            raise ValueError(f"alpha must be finite and > 0, got {alpha!r}")
+        check_positive("alpha", alpha)
         self.holder = ResidualHold(hold)
         self.hold = self.holder.hold
         if self.hold > 1 and not callable(getattr(env, "restart", None)):

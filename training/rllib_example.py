@@ -21,6 +21,7 @@ import sys
 from typing import Any
 
 from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env._validate import check_positive
 from sync_formation_env.scenarios import scenario_names
 
 __all__ = ["ENV_NAME", "POLICY_ID", "make_rllib_env", "build_config", "train_rllib", "main"]
@@ -99,8 +100,8 @@ def build_config(
         raise ValueError(f"minibatch_size ({minibatch_size}) must be <= train_batch_size ({train_batch_size})")
     if isinstance(num_env_runners, bool) or not isinstance(num_env_runners, int) or num_env_runners < 0:
         raise ValueError(f"num_env_runners must be an integer >= 0, got {num_env_runners!r}")
-    if horizon is not None and not (math.isfinite(horizon) and horizon > 0):
-        raise ValueError(f"horizon must be finite and > 0, got {horizon!r}")
+    if horizon is not None:
+        check_positive("horizon", horizon)
     register_env(ENV_NAME, make_rllib_env)
     env_config: dict[str, Any] = {"scenario": scenario}
     if horizon is not None:
