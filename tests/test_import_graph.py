@@ -4,9 +4,9 @@ Every module of these packages is parsed (``ast``), so an import inside a functi
 as much as one at the top; so does ``importlib.import_module`` with a literal name. A module may import
 its own package and the ones below it, never one above; there is no cycle between packages, and none
 between modules either (a lazy cycle such as ``package/__init__`` ↔ one of its modules hides an order
-dependence). The deprecated forwarding modules (``baselines._forwarders.MODULES``) and the forwarding
-helper itself are exempt by name: their job is to point at the new homes. No module of the packages above
-the environment is longer than :data:`MAX_LINES`.
+dependence). The deprecated forwarding modules (``baselines._forwarders.MODULES``) and the module that
+implements them are exempt by name: their job is to point at the new homes. No module of the packages
+above the environment is longer than :data:`MAX_LINES`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: the packages, bottom first: each may import only itself and the ones before it
 LAYERS = ("sync_formation_env", "baselines", "evaluation", "training", "benchmarks")
 RANK = {name: k for k, name in enumerate(LAYERS)}
-#: modules allowed to point upwards: the deprecated forwarders, listed in one place, and their helper
+#: modules allowed to point upwards: the deprecated forwarders, listed in one place, and the module implementing them
 EXEMPT = frozenset(FORWARDERS) | {"baselines._forwarders"}
 
 
