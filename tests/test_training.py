@@ -10,11 +10,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from baselines import load_policy, make_policy  # noqa: E402
-from baselines.residual import compose_residual  # noqa: E402
-from baselines.rollout import run_episodes  # noqa: E402
+from baselines import make_policy  # noqa: E402
+from evaluation import load_policy  # noqa: E402
+from evaluation.rollout import run_episodes  # noqa: E402
 from sync_formation_env.vector import BatchedEnv  # noqa: E402
 from training.config import TrainConfig, build_parser, parse_args  # noqa: E402
+from training.residual import compose_residual  # noqa: E402
 from training.residual_env import ResidualBatchedEnv  # noqa: E402
 from training.train import train  # noqa: E402
 
@@ -175,7 +176,7 @@ def _state_policy(x):
 
 
 def _hold_setting():
-    from baselines.residual import ModelPolicy
+    from training.model_policy import ModelPolicy
 
     cfg = BatchedEnv(1, "paper", horizon=0.5, init_position_noise=0.05, max_position_error=0.34).config
 
@@ -365,3 +366,14 @@ def test_linear_learning_rate_schedule_decays_to_zero_over_the_budget(tmp_path):
     model = PPO.load(cfg.run_dir / "model.zip")
     assert model.lr_schedule(1.0) == pytest.approx(3e-4) and model.lr_schedule(0.5) == pytest.approx(1.5e-4)
     assert model.policy.optimizer.param_groups[0]["lr"] < 3e-4  # it was decayed during the run
+
+
+def test_the_residual_scale_refuses_a_bool():
+    from training.config import TrainConfig
+    from training.residual_env import ResidualBatchedEnv
+
+    with pytest.raises(ValueError, match="alpha must be finite and > 0"):
+        TrainConfig(alpha=True)
+    env = BatchedEnv(1, "paper", horizon=0.1)
+    with pytest.raises(ValueError, match="alpha must be finite and > 0"):
+        ResidualBatchedEnv(env, make_policy("synchronous", env.config), alpha=True)
