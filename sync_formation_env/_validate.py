@@ -1,14 +1,73 @@
-"""Small validation helpers shared by the configuration dataclasses (messages name the setting)."""
+"""The validation helpers of the environment package, one place for all of them (messages name the setting).
+
+A Python ``bool`` is an ``int``, but never a valid number here: every helper rejects ``True``/``False``
+where it expects a number, with a message that says so.
+"""
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["check_range_pair", "check_nonneg", "check_positive", "check_int_nonneg", "check_probability"]
+__all__ = [
+    "is_real", "check_real", "check_finite", "check_range_pair", "check_nonneg", "check_positive",
+    "check_positive_or_inf", "check_int_at_least", "check_int_nonneg", "check_probability",
+]  # fmt: skip
 
 
-def _is_real(value: object) -> bool:
+def is_real(value: object) -> bool:
+    """Whether ``value`` is a real number (``int`` or ``float``, not ``bool``).
+
+    :param value: the value to test.
+    """
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+_is_real = is_real
+
+
+def check_real(name: str, value: object) -> None:
+    """``value`` must be a real number (``inf`` allowed, not NaN, not a ``bool``).
+
+    :param name: the setting, as the message names it.
+    :param value: its value.
+    """
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a number, got the bool {value!r}")
+    if not is_real(value) or math.isnan(value):  # type: ignore[arg-type]
+        raise ValueError(f"{name} must be a number, got {value!r}")
+
+
+def check_finite(name: str, value: object, what: str = "a finite number") -> None:
+    """``value`` must be a finite real number.
+
+    :param name: the setting, as the message names it.
+    :param value: its value.
+    :param what: how the message describes what is expected.
+    """
+    if not (is_real(value) and math.isfinite(value)):  # type: ignore[arg-type]
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+
+
+def check_positive_or_inf(name: str, value: object, unit: str = "") -> None:
+    """``value`` must be a real number > 0; ``inf`` is allowed (it switches a bound off).
+
+    :param name: the setting, as the message names it.
+    :param value: its value.
+    :param unit: the unit shown in the message.
+    """
+    if not (is_real(value) and value > 0) or math.isnan(value):  # type: ignore[operator, arg-type]
+        raise ValueError(f"{name} must be > 0{' ' + unit if unit else ''} (inf allowed), got {value!r}")
+
+
+def check_int_at_least(name: str, value: object, lower: int) -> None:
+    """``value`` must be an integer (not a ``bool``) >= ``lower``.
+
+    :param name: the setting, as the message names it.
+    :param value: its value.
+    :param lower: the smallest allowed value.
+    """
+    if isinstance(value, bool) or not isinstance(value, int) or value < lower:
+        raise ValueError(f"{name} must be an integer >= {lower}, got {value!r}")
 
 
 def check_nonneg(name: str, value: object) -> None:

@@ -20,12 +20,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._validate import check_int_nonneg, check_nonneg
+from .options import EngineOption
 
-__all__ = ["ActuatorSpec", "ActuatorState"]
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from .config import EnvConfig
+
+__all__ = ["ActuatorSpec", "ActuatorState", "ActuatorOption"]
 
 _MAX_DELAY = 1000
 
@@ -47,7 +52,22 @@ class ActuatorSpec:
 
     @property
     def enabled(self) -> bool:
+        """Whether the motors lag or the commands are delayed."""
         return self.motor_time_constant > 0 or self.control_delay > 0
+
+    def check_config(self, config: EnvConfig) -> None:
+        """Nothing to check against the rest of the settings.
+
+        :param config: the environment settings.
+        """
+
+    def make_option(self, config: EnvConfig, batch_size: int) -> ActuatorOption | None:
+        """The engine option (``None`` when both effects are off).
+
+        :param config: the environment settings.
+        :param batch_size: ``B``.
+        """
+        return ActuatorOption(self, batch_size, config.n_robots, config.dt) if self.enabled else None
 
 
 class ActuatorState:
@@ -87,3 +107,26 @@ class ActuatorState:
         else:
             self.torque = self.torque + self.alpha * (command - self.torque)
         return self.torque
+
+
+class ActuatorOption(EngineOption):
+    """The actuator model inside the engine: delays each control step's command, lags each physics step's torque.
+
+    :param spec: the actuator model.
+    :param batch_size: ``B``.
+    :param n_robots: ``N``.
+    :param dt: physics step [s].
+    """
+
+    def __init__(self, spec: ActuatorSpec, batch_size: int, n_robots: int, dt: float) -> None:
+        super().__init__(batch_size, n_robots)
+        self.memory = ActuatorState(spec, batch_size, n_robots, dt)
+
+    def reset(self, ids: np.ndarray) -> None:
+        self.memory.reset(ids)
+
+    def command(self, command: np.ndarray) -> np.ndarray:
+        return self.memory.delay(command)
+
+    def motor_torque(self, torque: np.ndarray) -> np.ndarray:
+        return self.memory.lag(torque)

@@ -8,25 +8,73 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from ._validate import check_positive
+from ._deprecation import warn_deprecated
+from ._validate import check_finite, check_int_at_least, check_nonneg, check_positive, check_positive_or_inf
 from .actuators import ActuatorSpec
-from .disturbances import Disturbance, check_disturbances
+from .disturbances import Disturbance, DisturbanceSpec
 from .dynamics import INTEGRATORS
 from .formation import FormationSpec
+from .options import option_specs
 from .params import RobotParams
-from .randomization import DomainRandomization
+from .randomization import DomainRandomisation
 from .sensing import SensingSpec
-from .slip import check_friction
+from .slip import SlipSpec, check_friction
 from .velocity import ACTION_INTERFACES, VelocityLoopSpec
 
-__all__ = ["EnvConfig", "RewardWeights", "ACTION_MODES", "REWARD_KINDS"]
-
-ACTION_MODES = ("normalized", "physical")
+__all__ = ["EnvConfig", "RewardWeights", "ACTION_MODES", "NORMALISED", "REWARD_KINDS", "is_normalised"]
 
 
-def _check_nonneg(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+class _Normalised(str):
+    """The action mode ``"normalised"``; during the deprecation of the American spelling it also compares
+    equal to ``"normalized"``, so code that tests ``action_mode == "normalized"`` keeps working.
+
+    It hashes (and pickles, and prints) as the plain string ``"normalised"``.
+    """
+
+    _ALIAS = "normalized"
+
+    def __eq__(self, other: object) -> bool:
+        return str.__eq__(self, other) or (isinstance(other, str) and str.__eq__(other, self._ALIAS))
+
+    def __ne__(self, other: object) -> bool:
+        return not self.__eq__(other)
+
+    __hash__ = str.__hash__
+
+    def __reduce__(self) -> tuple:
+        return (str, (str(self),))
+
+    def __repr__(self) -> str:
+        return repr(str(self))
+
+
+#: ``action_mode="normalised"``: actions in [−1, 1], scaled to the physical limits
+NORMALISED: str = _Normalised("normalised")
+ACTION_MODES = (NORMALISED, "physical")
+#: deprecated spellings of action modes -> the canonical one
+_ACTION_MODE_ALIASES = {"normalized": NORMALISED}
+
+
+def is_normalised(action_mode: str) -> bool:
+    """Whether ``action_mode`` is the normalised mode (either spelling).
+
+    :param action_mode: an ``EnvConfig.action_mode`` value.
+    """
+    return action_mode == NORMALISED
+
+
+def _canonical_action_mode(value: object) -> object:
+    """``value`` with a deprecated spelling replaced by the canonical one (and a ``DeprecationWarning``)."""
+    if isinstance(value, _Normalised):
+        return value
+    if isinstance(value, str) and str.__eq__(value, "normalised"):
+        return NORMALISED
+    if isinstance(value, str) and value in _ACTION_MODE_ALIASES:
+        warn_deprecated(
+            f'action_mode="{value}" is deprecated; use action_mode="{_ACTION_MODE_ALIASES[value]}" (same behaviour)'
+        )
+        return _ACTION_MODE_ALIASES[value]
+    return value
 
 
 REWARD_KINDS = ("quadratic", "bounded")
@@ -78,7 +126,7 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for name in ("position", "sync", "effort", "far_field"):
-            _check_nonneg(f"reward.{name}", getattr(self, name))
+            check_nonneg(f"reward.{name}", getattr(self, name))
         for name in ("effort_reference_torque", "position_scale", "sync_scale"):
             check_positive(f"reward.{name}", getattr(self, name))
         if self.kind not in REWARD_KINDS:
@@ -122,20 +170,29 @@ class EnvConfig:
     :param torque_limit: ``τ_max`` [N·m] per wheel (> 0, ``inf`` allowed only with
         ``action_mode="physical"`` or the velocity interface). The default, 50 N·m, is a realistic geared drive for this 32 kg
         robot; it binds during the paper's start-up transient.
-    :param action_mode: ``"normalized"`` — actions in [−1, 1] are multiplied by ``τ_max`` (torque
+    :param action_mode: ``"normalised"`` — actions in [−1, 1] are multiplied by ``τ_max`` (torque
         interface) or by ``(v_max, ω_max)`` (velocity interface) — or ``"physical"`` — actions are wheel
-        torques in N·m, in [−τ_max, τ_max], or ``(v [m/s], ω [rad/s])`` within ``(±v_max, ±ω_max)``.
+        torques in N·m, in [−τ_max, τ_max], or ``(v [m/s], ω [rad/s])`` within ``(±v_max, ±ω_max)``. The American
+        spelling ``"normalized"`` is a deprecated alias (same behaviour, a ``DeprecationWarning``).
     :param reward: reward weights (:class:`RewardWeights`).
     :param max_position_error: terminate when any robot's ‖e_i‖ exceeds this [m] (> 0, ``inf`` disables).
     :param initial_heading: heading of every robot at reset [rad]. Paper: 0.
     :param init_position_noise: std of Gaussian noise added to the initial positions at reset [m] (0: off).
     :param init_heading_noise: std of Gaussian noise added to the initial headings at reset [rad] (0: off).
-    :param randomization: per-robot parameter factors drawn at reset (:class:`DomainRandomization`; off).
+    :param randomization: per-robot parameter factors drawn at reset (:class:`DomainRandomisation`; off).
     :param actuators: motor lag and control delay (:class:`ActuatorSpec`; off).
     :param sensing: measurement noise and neighbour-message delay/drops (:class:`SensingSpec`; off).
-    :param disturbances: external pushes (a tuple of :class:`Disturbance`; empty).
-    :param friction_coefficient: ``μ`` of the lateral friction limit ``|λ1| <= μ m g`` (> 0), or
-        ``None`` (default): the robot never slips. See :mod:`sync_formation_env.slip`.
+    :param disturbances: external pushes (:class:`DisturbanceSpec`; none). A bare tuple of
+        :class:`Disturbance` is deprecated: it is converted (with a ``DeprecationWarning``).
+    :param slip: the lateral friction limit (:class:`SlipSpec`; off: the robot never slips).
+        See :mod:`sync_formation_env.slip`.
+    :param friction_coefficient: deprecated, use ``slip=SlipSpec(friction_coefficient=μ)``: a ``μ`` given
+        here is converted into ``slip`` (with a ``DeprecationWarning``). Always reads
+        ``slip.friction_coefficient``.
+
+    The robustness options ``actuators``, ``sensing``, ``disturbances`` and ``slip`` are engine plug-ins
+    (:mod:`sync_formation_env.options`): the engine finds every field whose value is an
+    :class:`~sync_formation_env.options.OptionSpec`, in field order.
     """
 
     n_robots: int = 4
@@ -146,7 +203,7 @@ class EnvConfig:
     integrator: str = "rk4"
     horizon: float = 10.0
     torque_limit: float = 50.0
-    action_mode: str = "normalized"
+    action_mode: str = NORMALISED
     action_interface: str = "torque"
     velocity_loop: VelocityLoopSpec = field(default_factory=VelocityLoopSpec)
     reward: RewardWeights = field(default_factory=RewardWeights)
@@ -154,15 +211,15 @@ class EnvConfig:
     initial_heading: float = 0.0
     init_position_noise: float = 0.0
     init_heading_noise: float = 0.0
-    randomization: DomainRandomization = field(default_factory=DomainRandomization)
+    randomization: DomainRandomisation = field(default_factory=DomainRandomisation)
     actuators: ActuatorSpec = field(default_factory=ActuatorSpec)
     sensing: SensingSpec = field(default_factory=SensingSpec)
-    disturbances: tuple[Disturbance, ...] = ()
+    disturbances: DisturbanceSpec = field(default_factory=DisturbanceSpec)
+    slip: SlipSpec = field(default_factory=SlipSpec)
     friction_coefficient: float | None = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, int) or self.n_robots < 3:
-            raise ValueError(f"n_robots must be an integer >= 3, got {self.n_robots!r}")
+        check_int_at_least("n_robots", self.n_robots, 3)
         if not isinstance(self.formation, FormationSpec):
             raise ValueError(f"formation must be a FormationSpec, got {type(self.formation).__name__}")
         if not isinstance(self.robot, RobotParams):
@@ -171,32 +228,30 @@ class EnvConfig:
             raise ValueError(f"reward must be a RewardWeights, got {type(self.reward).__name__}")
         self.formation.resolve_phi(self.n_robots)
         self.robot.check_size(self.n_robots)
-        if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and 0 < self.dt <= 0.1):
+        check_finite("dt", self.dt, "in (0, 0.1] s")
+        if not 0 < self.dt <= 0.1:
             raise ValueError(f"dt must be in (0, 0.1] s, got {self.dt!r}")
-        if isinstance(self.frame_skip, bool) or not isinstance(self.frame_skip, int) or self.frame_skip < 1:
-            raise ValueError(f"frame_skip must be an integer >= 1, got {self.frame_skip!r}")
+        check_int_at_least("frame_skip", self.frame_skip, 1)
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
-        if not (isinstance(self.horizon, (int, float)) and math.isfinite(self.horizon) and self.horizon > 0):
+        check_finite("horizon", self.horizon, "finite and > 0 s")
+        if self.horizon <= 0:
             raise ValueError(f"horizon must be finite and > 0 s, got {self.horizon!r}")
         if self.max_steps < 1:
             raise ValueError(f"horizon={self.horizon} s is shorter than one step of {self.control_dt} s")
         self._check_interface()
-        mpe = self.max_position_error
-        if not (isinstance(mpe, (int, float)) and mpe > 0) or math.isnan(mpe):
-            raise ValueError(f"max_position_error must be > 0 m (inf disables), got {mpe!r}")
-        if not (isinstance(self.initial_heading, (int, float)) and math.isfinite(self.initial_heading)):
-            raise ValueError(f"initial_heading must be a finite angle in rad, got {self.initial_heading!r}")
-        _check_nonneg("init_position_noise", self.init_position_noise)
-        _check_nonneg("init_heading_noise", self.init_heading_noise)
+        check_positive_or_inf("max_position_error", self.max_position_error, "m")
+        check_finite("initial_heading", self.initial_heading, "a finite angle in rad")
+        check_nonneg("init_position_noise", self.init_position_noise)
+        check_nonneg("init_heading_noise", self.init_heading_noise)
         self._check_robustness()
 
     def _check_interface(self) -> None:
+        object.__setattr__(self, "action_mode", _canonical_action_mode(self.action_mode))
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         tl = self.torque_limit
-        if not (isinstance(tl, (int, float)) and tl > 0) or math.isnan(tl):
-            raise ValueError(f"torque_limit must be > 0 N·m, got {tl!r}")
+        check_positive_or_inf("torque_limit", tl, "N·m")
         if self.action_interface not in ACTION_INTERFACES:
             raise ValueError(f"action_interface must be one of {ACTION_INTERFACES}, got {self.action_interface!r}")
         if not isinstance(self.velocity_loop, VelocityLoopSpec):
@@ -206,21 +261,50 @@ class EnvConfig:
                 f"velocity_loop.bandwidth={self.velocity_loop.bandwidth} 1/s is too fast for dt={self.dt} s "
                 f"(needs bandwidth·dt <= 1, i.e. <= {1.0 / self.dt:g} 1/s)"
             )
-        if math.isinf(tl) and self.action_mode == "normalized" and self.action_interface == "torque":
+        if math.isinf(tl) and is_normalised(self.action_mode) and self.action_interface == "torque":
             raise ValueError("torque_limit=inf needs action_mode='physical' (normalised torques need a finite limit)")
 
     def _check_robustness(self) -> None:
+        self._convert_deprecated_options()
         for name, kind in (
-            ("randomization", DomainRandomization),
+            ("randomization", DomainRandomisation),
             ("actuators", ActuatorSpec),
             ("sensing", SensingSpec),
+            ("slip", SlipSpec),
         ):
             if not isinstance(getattr(self, name), kind):
                 raise ValueError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
-        if isinstance(self.disturbances, Disturbance) or not isinstance(self.disturbances, (tuple, list)):
-            raise ValueError(f"disturbances must be a tuple of Disturbance, got {self.disturbances!r}")
-        object.__setattr__(self, "disturbances", check_disturbances(self.disturbances, self.n_robots))
-        check_friction(self.friction_coefficient)
+        for _, spec in option_specs(self):
+            spec.check_config(self)
+
+    def _convert_deprecated_options(self) -> None:
+        """Turn the deprecated forms (a bare tuple of pushes, ``friction_coefficient``) into spec objects."""
+        d = self.disturbances
+        if isinstance(d, (tuple, list)):
+            if d and all(isinstance(x, Disturbance) for x in d):
+                warn_deprecated(
+                    "disturbances=(Disturbance(...), ...) is deprecated; use "
+                    "disturbances=DisturbanceSpec(pushes=(...)) (same behaviour)"
+                )
+            object.__setattr__(self, "disturbances", DisturbanceSpec(pushes=tuple(d)))
+        elif not isinstance(d, DisturbanceSpec):
+            raise ValueError(f"disturbances must be a tuple of Disturbance or a DisturbanceSpec, got {d!r}")
+        mu = self.friction_coefficient
+        check_friction(mu)
+        if not isinstance(self.slip, SlipSpec):
+            return
+        if mu is not None and not self.slip.enabled:
+            warn_deprecated(
+                f"friction_coefficient={mu!r} is deprecated; use slip=SlipSpec(friction_coefficient={mu!r}) "
+                "(same behaviour)"
+            )
+            object.__setattr__(self, "slip", SlipSpec(friction_coefficient=mu))
+        elif mu is not None and mu != self.slip.friction_coefficient:
+            raise ValueError(
+                f"friction_coefficient={mu!r} (deprecated) and slip.friction_coefficient="
+                f"{self.slip.friction_coefficient!r} disagree; set slip=SlipSpec(friction_coefficient=...) only"
+            )
+        object.__setattr__(self, "friction_coefficient", self.slip.friction_coefficient)
 
     # --- derived -------------------------------------------------------------------------------
     @property
@@ -237,10 +321,11 @@ class EnvConfig:
     def _frame_skip_of(control_dt: Any, kwargs: dict[str, Any], base: EnvConfig | None) -> int:
         """``control_dt / dt`` as an integer ``frame_skip``; ``ValueError`` unless it is a whole multiple."""
         dt = kwargs.get("dt", base.dt if base is not None else EnvConfig.dt)
-        ok = isinstance(control_dt, (int, float)) and not isinstance(control_dt, bool) and math.isfinite(control_dt)
-        if not ok or control_dt <= 0:
+        check_finite("control_dt", control_dt, "a finite number > 0 s")
+        if control_dt <= 0:
             raise ValueError(f"control_dt must be a finite number > 0 s, got {control_dt!r}")
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        check_finite("dt", dt, "in (0, 0.1] s")
+        if dt <= 0:
             raise ValueError(f"dt must be in (0, 0.1] s, got {dt!r}")
         k = round(control_dt / dt)
         if k < 1 or abs(k * dt - control_dt) > 1e-9 * max(control_dt, 1.0):
@@ -278,8 +363,18 @@ class EnvConfig:
         ``control_dt=`` [s] sets ``frame_skip = control_dt / dt`` (a whole multiple of ``dt`` is required).
         """
         cls.check_keywords(kwargs)
+        kwargs = dict(kwargs)
         if "control_dt" in kwargs:
-            kwargs = dict(kwargs)
             kwargs["frame_skip"] = cls._frame_skip_of(kwargs.pop("control_dt"), kwargs, base)
+        if "friction_coefficient" in kwargs and "slip" not in kwargs:  # the deprecated field overrides base's slip
+            mu = kwargs["friction_coefficient"]
+            check_friction(mu)
+            warn_deprecated(
+                f"friction_coefficient={mu!r} is deprecated; use slip=SlipSpec(friction_coefficient={mu!r}) "
+                "(same behaviour)"
+            )
+            kwargs["slip"] = SlipSpec(friction_coefficient=mu)
+        elif "slip" in kwargs and "friction_coefficient" not in kwargs and isinstance(kwargs["slip"], SlipSpec):
+            kwargs["friction_coefficient"] = kwargs["slip"].friction_coefficient  # base's copy follows the new slip
         base = base if base is not None else cls()
         return dataclasses.replace(base, **kwargs)

@@ -22,19 +22,33 @@ and the lateral part ``F·n`` is taken by the lateral constraint force, ``λ1 = 
 friction limit (:mod:`sync_formation_env.slip`) a large enough ``F·n`` makes the robot skid. The engine
 feeds ``F·h`` and ``τ_z`` to the single dynamics implementation as the equivalent wheel torques of
 :func:`equivalent_wheel_torque`.
+
+**Configuration.** ``EnvConfig(disturbances=DisturbanceSpec(pushes=(Disturbance(...), ...)))``. A bare
+tuple of :class:`Disturbance` (the earlier form) is still accepted and converted, with a
+``DeprecationWarning``; a :class:`DisturbanceSpec` iterates over its pushes like that tuple did.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._validate import check_finite, check_positive_or_inf
+from .dynamics import THETA
+from .options import EngineOption, PhysicsStep
 from .params import PhysicalParams
 
-__all__ = ["Disturbance", "DISTURBANCE_KINDS", "external_wrench", "equivalent_wheel_torque", "check_disturbances"]
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from .config import EnvConfig
+
+__all__ = [
+    "Disturbance", "DisturbanceSpec", "DisturbanceOption", "DISTURBANCE_KINDS", "external_wrench",
+    "equivalent_wheel_torque", "check_disturbances",
+]  # fmt: skip
 
 DISTURBANCE_KINDS = ("impulse", "step", "periodic")
 
@@ -63,8 +77,11 @@ class Disturbance:
     def __post_init__(self) -> None:
         if self.kind not in DISTURBANCE_KINDS:
             raise ValueError(f"Disturbance.kind must be one of {DISTURBANCE_KINDS}, got {self.kind!r}")
-        if not (isinstance(self.start, (int, float)) and math.isfinite(self.start) and self.start >= 0):
+        check_finite("Disturbance.start", self.start, "a finite time >= 0 s")
+        if self.start < 0:
             raise ValueError(f"Disturbance.start must be a finite time >= 0 s, got {self.start!r}")
+        if isinstance(self.force, (str, bytes)) or any(isinstance(f, bool) for f in _items(self.force)):
+            raise ValueError(f"Disturbance.force must be a pair (F_x, F_y) of numbers in N, got {self.force!r}")
         try:
             fx, fy = (float(f) for f in self.force)
         except (TypeError, ValueError):
@@ -72,11 +89,10 @@ class Disturbance:
         if not (math.isfinite(fx) and math.isfinite(fy)):
             raise ValueError(f"Disturbance.force must be finite, got {self.force!r}")
         object.__setattr__(self, "force", (fx, fy))
-        if not (isinstance(self.torque, (int, float)) and math.isfinite(self.torque)):
-            raise ValueError(f"Disturbance.torque must be a finite number in N·m, got {self.torque!r}")
-        if not (isinstance(self.duration, (int, float)) and self.duration > 0) or math.isnan(self.duration):
-            raise ValueError(f"Disturbance.duration must be > 0 s (inf allowed), got {self.duration!r}")
-        if not (isinstance(self.period, (int, float)) and math.isfinite(self.period) and self.period > 0):
+        check_finite("Disturbance.torque", self.torque, "a finite number in N·m")
+        check_positive_or_inf("Disturbance.duration", self.duration, "s")
+        check_finite("Disturbance.period", self.period, "finite and > 0 s")
+        if self.period <= 0:
             raise ValueError(f"Disturbance.period must be finite and > 0 s, got {self.period!r}")
         if self.robots is not None:
             robots = tuple(self.robots)
@@ -98,8 +114,91 @@ class Disturbance:
         return np.where(active, np.sin(2.0 * math.pi * (t - self.start) / self.period), 0.0)
 
 
+def _items(value: object) -> tuple:
+    """The items of ``value`` if it is iterable, else ``()``."""
+    try:
+        return tuple(value)  # type: ignore[call-overload]
+    except TypeError:
+        return ()
+
+
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    """The external pushes of an environment (none by default).
+
+    :param pushes: the disturbances, which add up (a tuple of :class:`Disturbance`; a list is converted).
+    """
+
+    pushes: tuple[Disturbance, ...] = ()
+
+    def __post_init__(self) -> None:
+        if isinstance(self.pushes, Disturbance) or not isinstance(self.pushes, (tuple, list)):
+            raise ValueError(f"disturbances.pushes must be a tuple of Disturbance, got {self.pushes!r}")
+        for k, d in enumerate(self.pushes):
+            if not isinstance(d, Disturbance):
+                raise ValueError(f"disturbances.pushes[{k}] must be a Disturbance, got {type(d).__name__}")
+        object.__setattr__(self, "pushes", tuple(self.pushes))
+
+    @property
+    def enabled(self) -> bool:
+        """Whether there is any push."""
+        return bool(self.pushes)
+
+    def __iter__(self) -> Iterator[Disturbance]:
+        return iter(self.pushes)
+
+    def __len__(self) -> int:
+        return len(self.pushes)
+
+    def __getitem__(self, index: int) -> Disturbance:
+        return self.pushes[index]
+
+    def check_config(self, config: EnvConfig) -> None:
+        """Every robot index must exist among ``config.n_robots`` robots.
+
+        :param config: the environment settings.
+        """
+        check_disturbances(self.pushes, config.n_robots)
+
+    def make_option(self, config: EnvConfig, batch_size: int) -> DisturbanceOption | None:
+        """The engine option (``None`` without pushes).
+
+        :param config: the environment settings.
+        :param batch_size: ``B``.
+        """
+        return DisturbanceOption(self, batch_size, config.n_robots) if self.enabled else None
+
+
+class DisturbanceOption(EngineOption):
+    """The pushes inside the engine: at every physics step, ``F·h`` and ``τ_z`` as equivalent wheel torques,
+    ``F·n`` as a lateral force (taken by the lateral constraint force ``λ1``, or by the slip model).
+
+    :param spec: the pushes.
+    :param batch_size: ``B``.
+    :param n_robots: ``N``.
+    """
+
+    def __init__(self, spec: DisturbanceSpec, batch_size: int, n_robots: int) -> None:
+        super().__init__(batch_size, n_robots)
+        self.spec = spec
+
+    def forces(self, step: PhysicsStep) -> None:
+        force, tau_z = external_wrench(self.spec.pushes, step.time, self.n_robots, step.control_dt)  # type: ignore[arg-type]
+        theta = step.state[..., THETA]
+        c, sn = np.cos(theta), np.sin(theta)
+        step.add_lateral_force(-sn * force[..., 0] + c * force[..., 1])
+        step.add_wheel_torque(equivalent_wheel_torque(c * force[..., 0] + sn * force[..., 1], tau_z, step.params))
+
+    def finish(self, step: PhysicsStep, lagrange: np.ndarray) -> None:
+        lagrange[..., 0] -= step.lateral_force  # the constraint takes the lateral push: λ1 = m v ω − F·n
+
+
 def check_disturbances(disturbances: Sequence[Disturbance], n_robots: int) -> tuple[Disturbance, ...]:
-    """Validate a sequence of disturbances for ``n_robots``; return it as a tuple."""
+    """Validate a sequence of disturbances for ``n_robots``; return it as a tuple.
+
+    :param disturbances: the pushes.
+    :param n_robots: ``N``.
+    """
     out = tuple(disturbances)
     for k, d in enumerate(out):
         if not isinstance(d, Disturbance):

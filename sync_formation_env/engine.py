@@ -6,8 +6,10 @@ Every random draw comes from the ``numpy.random.Generator`` of the environment c
 passed to ``reset`` is kept and also feeds the draws made while stepping (measurement noise, message
 drops), so ``B`` batched environments equal ``B`` separate runs bit for bit under every option.
 
-The robustness options (:mod:`randomization`, :mod:`actuators`, :mod:`sensing`, :mod:`disturbances`,
-:mod:`slip`) are wired in here; with all of them off the engine takes exactly the original path.
+Domain randomisation (:mod:`randomization`) redraws the robots' parameters at reset. The other
+robustness options (:mod:`actuators`, :mod:`disturbances`, :mod:`slip`, :mod:`sensing`) are plug-ins
+(:mod:`sync_formation_env.options`): the engine loops over the hooks of the enabled ones and names none
+of them; with all of them off it takes the plain path, as fast as without the interface.
 """
 
 from __future__ import annotations
@@ -18,16 +20,13 @@ from typing import NamedTuple
 import numpy as np
 
 from . import dynamics
-from .actuators import ActuatorState
-from .config import EnvConfig
-from .disturbances import equivalent_wheel_torque, external_wrench
+from .config import EnvConfig, is_normalised
 from .errors import FormationErrors, compute_errors
 from .formation import FormationTargets, evaluate_formation
 from .observation import build_observation, build_state, observation_bounds, state_bounds
-from .randomization import RANDOMIZED_FIELDS, field_scales, sample_scales
+from .options import HOOKS, EngineOption, ObservationView, PhysicsStep, build_options, overridden_hooks
+from .randomization import RANDOMISED_FIELDS, field_scales, sample_scales
 from .reward import RewardTerms, compute_reward, termination_penalty, worst_reward_where_non_finite
-from .sensing import MessageChannel, broadcast_of, measure
-from .slip import apply_lateral_motion, lateral_force
 from .velocity import velocity_loop_torque
 
 __all__ = ["Engine", "StepResult", "TERMINATION_REASONS", "action_box"]
@@ -37,6 +36,7 @@ __all__ = ["Engine", "StepResult", "TERMINATION_REASONS", "action_box"]
 #: finite but an observation entry overflowed float32 (so the policy could not be shown it).
 TERMINATION_REASONS = ("", "position_error_bound", "non_finite_state", "observation_overflow")
 _REASON_ERROR, _REASON_NONFINITE, _REASON_OBS_OVERFLOW = 1, 2, 3
+_PHYSICS_HOOKS = ("command", "motor_torque", "forces", "after_physics", "finish")
 _OBS_CLAMP = 1e6  # non-finite observation entries (only after such a termination) are clamped to ±this
 
 
@@ -57,10 +57,10 @@ def action_box(config: EnvConfig) -> tuple[float | np.ndarray, float | np.ndarra
     multiplied by ``scale`` to give wheel torques [N·m] or ``(v [m/s], ω [rad/s])`` commands."""
     if config.action_interface == "velocity":
         limits = np.array(config.velocity_loop.limits(config.robot))
-        if config.action_mode == "normalized":
+        if is_normalised(config.action_mode):
             return -np.ones(2), np.ones(2), limits
         return -limits, limits, np.ones(2)
-    if config.action_mode == "normalized":
+    if is_normalised(config.action_mode):
         return -1.0, 1.0, config.torque_limit
     return -config.torque_limit, config.torque_limit, 1.0
 
@@ -103,8 +103,10 @@ class Engine:
 
     Arrays kept per environment (batch axis first): ``robot_state`` ``(B, N, 5)``, ``params`` (the
     actual, possibly randomised, robot parameters, each ``(B, N)``), ``param_factors`` (the drawn
-    factors, each ``(B, N)``), ``lateral_velocity`` and ``slipping`` ``(B, N)`` (slip option),
-    ``measured_state`` ``(B, N, 5)`` (sensing option), ``step_count`` ``(B,)``.
+    factors, each ``(B, N)``), ``lateral_velocity`` and ``slipping`` ``(B, N)`` (the lateral channel:
+    zero unless an option moves the robots sideways), ``measured_state`` ``(B, N, 5)`` (what the robots
+    measured: ``robot_state`` unless an option measures), ``step_count`` ``(B,)``; ``options``: the enabled
+    :class:`~sync_formation_env.options.EngineOption` of each robustness option, in config field order.
     """
 
     def __init__(self, config: EnvConfig, batch_size: int = 1) -> None:
@@ -126,19 +128,24 @@ class Engine:
         self._last: StepResult | None = None
         shape = (batch_size, config.n_robots)
         #: per-robot factors drawn at reset, name -> (B, N) (all 1 without randomisation)
-        self.param_factors: dict[str, np.ndarray] = {name: np.ones(shape) for name in RANDOMIZED_FIELDS}
-        #: lateral (skid) velocity [m/s], (B, N); stays 0 unless ``friction_coefficient`` is set
+        self.param_factors: dict[str, np.ndarray] = {name: np.ones(shape) for name in RANDOMISED_FIELDS}
+        #: lateral (skid) velocity [m/s], (B, N); stays 0 unless an option moves the robots sideways (slip)
         self.lateral_velocity = np.zeros(shape)
         #: whether each robot skidded during the latest step, (B, N)
         self.slipping = np.zeros(shape, dtype=bool)
-        #: the state each robot measured (equal to ``robot_state`` without measurement noise), (B, N, 5)
-        self.measured_state = self.robot_state
+        self._measured: np.ndarray | None = None
         self._rngs: list[np.random.Generator | None] = [None] * batch_size
-        self._actuator = ActuatorState(config.actuators, batch_size, config.n_robots, config.dt)
-        self._channel = MessageChannel(config.sensing, batch_size, config.n_robots)
-        self._perturbed = (
-            config.actuators.enabled or bool(config.disturbances) or config.friction_coefficient is not None
-        )
+        #: the enabled robustness options, in config field order
+        self.options: tuple[EngineOption, ...] = build_options(config, batch_size)
+        self._hooks = {h: overridden_hooks(self.options, h) for h in HOOKS}
+        self._physics = any(self._hooks[h] for h in _PHYSICS_HOOKS)
+        self._observing = bool(self._hooks["measure"] or self._hooks["amend_observation"])
+        self._lateral = any(o.lateral_motion for o in self.options)
+
+    @property
+    def measured_state(self) -> np.ndarray:
+        """The state each robot measured, ``(B, N, 5)`` (``robot_state`` when no option measures)."""
+        return self.robot_state if self._measured is None else self._measured
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -188,7 +195,8 @@ class Engine:
             self._rngs[i] = rngs[k]
         if cfg.randomization.enabled:
             self._randomize(ids, rngs)
-        self._actuator.reset(ids)
+        for hook in self._hooks["reset"]:
+            hook(ids)
         self.lateral_velocity[ids] = 0.0
         self.slipping[ids] = False
         if self._last is None or ids.size == self.batch_size:
@@ -235,8 +243,8 @@ class Engine:
         command = np.clip(a, self.action_low, self.action_high) * self.action_scale
         lagrange = None
         with np.errstate(over="ignore", invalid="ignore"):
-            if self._perturbed:
-                torque, lagrange = self._integrate_perturbed(command)
+            if self._physics:
+                torque, lagrange = self._integrate_with_options(command)
             elif self._velocity:
                 state = self.robot_state
                 for _ in range(cfg.frame_skip):
@@ -271,47 +279,40 @@ class Engine:
             cfg.torque_limit,  # type: ignore[arg-type]
         )
 
-    def _integrate_perturbed(self, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Physics steps with actuator dynamics, external pushes and/or slip; same integrator as the default path.
+    def _integrate_with_options(self, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Physics steps through the options' hooks (:mod:`~sync_formation_env.options`); same integrator as the
+        plain path.
 
         :param command: the clipped action in physical units (wheel torques, or ``(v, ω)`` commands).
         :returns: the wheel torques applied during the last physics step and the Lagrange multipliers.
         """
-        cfg, p = self.config, self.params
-        command = self._actuator.delay(command if self._velocity else dynamics.saturate(command, cfg.torque_limit))
-        state, u = self.robot_state, self.lateral_velocity
-        mu = cfg.friction_coefficient
-        slipping = np.zeros_like(self.slipping)
+        cfg, p, hooks = self.config, self.params, self._hooks
+        command = command if self._velocity else dynamics.saturate(command, cfg.torque_limit)
+        for hook in hooks["command"]:
+            command = hook(command)
+        step = PhysicsStep(
+            self.robot_state, p, cfg.dt, cfg.control_dt, self.lateral_velocity, np.zeros_like(self.slipping)
+        )
         t0 = self.time
         for s in range(cfg.frame_skip):
-            torque = self._actuator.lag(self._wheel_torque(state, command) if self._velocity else command)
-            total = torque
-            f_lat = np.zeros_like(u)
-            if cfg.disturbances:
-                force, tau_z = external_wrench(cfg.disturbances, t0 + s * cfg.dt, self.n_robots, cfg.control_dt)
-                c, sn = np.cos(state[..., dynamics.THETA]), np.sin(state[..., dynamics.THETA])
-                f_lat = -sn * force[..., 0] + c * force[..., 1]
-                total = total + equivalent_wheel_torque(c * force[..., 0] + sn * force[..., 1], tau_z, p)
-            if mu is not None:
-                slip = lateral_force(state, u, f_lat, p, mu, cfg.dt)
-                total = total + equivalent_wheel_torque(p.m * u * state[..., dynamics.OMEGA], np.zeros_like(u), p)
-                theta0 = state[..., dynamics.THETA].copy()
-            state = dynamics.integrate(state, total, p, cfg.dt, 1, cfg.integrator)  # type: ignore[arg-type]
-            if mu is not None:
-                apply_lateral_motion(state, theta0, u, slip.u_next, cfg.dt)
-                u = slip.u_next
-                slipping |= slip.slipping
-        self.robot_state = state
-        self.lateral_velocity = u
-        self.slipping = slipping
-        v_dot, w_dot = dynamics.accelerations(total, p)
-        lagrange = dynamics.lagrange_multipliers(state, torque, v_dot, w_dot, p)
-        if mu is not None:  # λ1 at the end of the step, the instant of the no-slip λ1 = m v ω
-            lagrange[..., 0] = lateral_force(state, u, f_lat, p, mu, cfg.dt).friction
-        elif cfg.disturbances:
-            lagrange[..., 0] -= f_lat
-        # a copy: the actuator's array is zeroed in place when an environment auto-resets
-        return torque.copy(), lagrange
+            torque = self._wheel_torque(step.state, command) if self._velocity else command
+            for hook in hooks["motor_torque"]:
+                torque = hook(torque)
+            step.time, step.torque, step.total, step.lateral_force = t0 + s * cfg.dt, torque, torque, None
+            for hook in hooks["forces"]:
+                hook(step)
+            step.state = dynamics.integrate(step.state, step.total, p, cfg.dt, 1, cfg.integrator)  # type: ignore[arg-type]
+            for hook in hooks["after_physics"]:
+                hook(step)
+        self.robot_state = step.state
+        self.lateral_velocity = step.lateral_velocity
+        self.slipping = step.slipping
+        v_dot, w_dot = dynamics.accelerations(step.total, p)
+        lagrange = dynamics.lagrange_multipliers(step.state, step.torque, v_dot, w_dot, p)
+        for hook in hooks["finish"]:
+            hook(step, lagrange)
+        # a copy: an option's array may be changed in place when an environment auto-resets
+        return step.torque.copy(), lagrange  # type: ignore[union-attr]
 
     # ------------------------------------------------------------------------------------------
     def _evaluate(
@@ -328,57 +329,46 @@ class Engine:
         params = type(self.params)(*(np.asarray(p)[ids] for p in self.params))
         t = steps * cfg.control_dt
         targets = evaluate_formation(cfg.formation, self.phi, t)
-        slip_u = self.lateral_velocity[ids] if cfg.friction_coefficient is not None else None
+        slip_u = self.lateral_velocity[ids] if self._lateral else None
         err = compute_errors(state, targets, lateral_velocity=slip_u)
         v_dot, w_dot = dynamics.accelerations(torque, params)
         lagrange = dynamics.lagrange_multipliers(state, torque, v_dot, w_dot, params)
         frac = np.minimum(steps / cfg.max_steps, 1.0)
-        sensing = cfg.sensing
-        if not sensing.enabled:
-            obs = build_observation(state, targets, err, frac)
-        else:
-            self._measure_reset(ids)
-            seen_state = self.measured_state[ids]
-            seen = compute_errors(seen_state, targets, lateral_velocity=slip_u) if sensing.noisy else err
-            obs = build_observation(seen_state, targets, seen, frac)
-            if sensing.messages_imperfect:
-                self._channel.reset(ids, broadcast_of(seen))
-                obs[..., 8:16] = self._channel.sync_terms(seen, ids)
+        obs = self._observe(state, targets, err, frac, ids, partial=True, lateral_velocity=slip_u)
         return self._result(state, steps, slip_u, obs, err, torque, lagrange, targets, t)
 
-    def _measure_reset(self, ids: np.ndarray | None) -> None:
-        """Measure the state of the reset environments ``ids`` anew (a copy; the others keep their measurement)."""
-        if not self.config.sensing.noisy:
-            self.measured_state = self.robot_state
-            return
-        measured = self.measured_state.copy()
-        rngs = [self._rngs[i] for i in ids]  # type: ignore[union-attr]
-        measured[ids] = measure(self.robot_state[ids], self.config.sensing, rngs)  # type: ignore[arg-type]
-        self.measured_state = measured
+    def _observe(
+        self,
+        state: np.ndarray,
+        targets: FormationTargets,
+        err: FormationErrors,
+        frac: np.ndarray,
+        ids: np.ndarray | None,
+        *,
+        partial: bool,
+        lateral_velocity: np.ndarray | None,
+    ) -> np.ndarray:
+        """The observations of the evaluated rows, through the options that change what is observed.
 
-    def _observe(self, targets: FormationTargets, err: FormationErrors, reset_ids: np.ndarray | None) -> np.ndarray:
-        """Observations through the sensing model: measured own state, and neighbour terms from messages."""
-        sensing = self.config.sensing
-        frac = np.minimum(self.step_count / self.config.max_steps, 1.0)
-        if not sensing.enabled:
-            return build_observation(self.robot_state, targets, err, frac)
-        if sensing.noisy and reset_ids is None:
-            self.measured_state = measure(self.robot_state, sensing, self._rngs)  # type: ignore[arg-type]
-        else:
-            self._measure_reset(reset_ids)
-        if sensing.noisy:
-            slip_u = self.lateral_velocity if self.config.friction_coefficient is not None else None
-            seen = compute_errors(self.measured_state, targets, lateral_velocity=slip_u)
-        else:
-            seen = err
-        obs = build_observation(self.measured_state, targets, seen, frac)
-        if sensing.messages_imperfect:
-            message = broadcast_of(seen)
-            if reset_ids is None:
-                self._channel.transmit(message, self._rngs)  # type: ignore[arg-type]
-            else:
-                self._channel.reset(reset_ids, message[reset_ids])
-            obs[..., 8:16] = self._channel.sync_terms(seen)
+        :param state: true states of the evaluated rows.
+        :param targets: their formation targets.
+        :param err: their true errors.
+        :param frac: their time fractions.
+        :param ids: ``None`` after a step; the environments being reset otherwise.
+        :param partial: the rows are only ``ids`` (not the whole batch).
+        :param lateral_velocity: the rows' lateral velocities (``None`` when nothing moves sideways).
+        """
+        if not self._observing:
+            return build_observation(state, targets, err, frac)
+        view = ObservationView(
+            state, targets, err, ids, partial, self.robot_state, self.measured_state, self._rngs, lateral_velocity
+        )
+        for hook in self._hooks["measure"]:
+            hook(view)
+        self._measured = view.measured_state
+        obs = build_observation(view.seen_state, targets, view.seen_errors, frac)
+        for hook in self._hooks["amend_observation"]:
+            hook(view, obs)
         return obs
 
     def _evaluate_unchecked(
@@ -387,12 +377,13 @@ class Engine:
         cfg = self.config
         t = self.time
         targets = evaluate_formation(cfg.formation, self.phi, t)
-        slip_u = self.lateral_velocity if cfg.friction_coefficient is not None else None
+        slip_u = self.lateral_velocity if self._lateral else None
         err = compute_errors(self.robot_state, targets, lateral_velocity=slip_u)
         if lagrange is None:
             v_dot, w_dot = dynamics.accelerations(torque, self.params)
             lagrange = dynamics.lagrange_multipliers(self.robot_state, torque, v_dot, w_dot, self.params)
-        obs = self._observe(targets, err, reset_ids)
+        frac = np.minimum(self.step_count / cfg.max_steps, 1.0)
+        obs = self._observe(self.robot_state, targets, err, frac, reset_ids, partial=False, lateral_velocity=slip_u)
         return self._result(self.robot_state, self.step_count, slip_u, obs, err, torque, lagrange, targets, t)
 
     def _result(

@@ -17,7 +17,7 @@ import numpy as np
 
 from .dynamics import THETA, V
 from .engine import TERMINATION_REASONS, Engine, StepResult
-from .randomization import RANDOMIZED_FIELDS
+from .randomization import RANDOMISED_FIELDS
 
 __all__ = [
     "INFO_KEYS", "ROBOT_PARAM_NAMES", "PARAM_FACTOR_NAMES", "PER_ENV_KEYS", "TERMINATION_REASONS",
@@ -27,7 +27,7 @@ __all__ = [
 #: the columns of ``info["robot_params"]``: the robot's actual parameters (after domain randomisation)
 ROBOT_PARAM_NAMES: tuple[str, ...] = ("mass", "inertia", "wheel_radius", "half_axle", "wheel_inertia")
 #: the columns of ``info["param_factors"]``: the factors drawn at reset (1 without randomisation)
-PARAM_FACTOR_NAMES: tuple[str, ...] = tuple(RANDOMIZED_FIELDS)
+PARAM_FACTOR_NAMES: tuple[str, ...] = tuple(RANDOMISED_FIELDS)
 
 #: name -> (per-robot shape, unit, meaning). ``()`` is a scalar.
 INFO_KEYS: dict[str, tuple[tuple[int, ...], str, str]] = {

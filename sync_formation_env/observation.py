@@ -43,6 +43,8 @@ __all__ = [
     "OBS_NAMES",
     "OBS_INDEX",
     "OBS_DIM",
+    "OBS_SLICES",
+    "obs_slice",
     "ROBOT_STATE_NAMES",
     "GLOBAL_STATE_NAMES",
     "state_names",
@@ -65,6 +67,40 @@ OBS_NAMES: tuple[str, ...] = (
 )  # fmt: skip
 OBS_INDEX: dict[str, int] = {n: i for i, n in enumerate(OBS_NAMES)}
 OBS_DIM = len(OBS_NAMES)
+
+
+def obs_slice(first: str, last: str) -> slice:
+    """The observation columns from ``first`` to ``last`` (both included), by name.
+
+    :param first: name of the first column (:data:`OBS_NAMES`).
+    :param last: name of the last column.
+    :raises ValueError: an unknown name, or ``last`` before ``first``.
+    """
+    unknown = [n for n in (first, last) if n not in OBS_INDEX]
+    if unknown:
+        raise ValueError(f"unknown observation column(s) {unknown}; the columns are {OBS_NAMES}")
+    if OBS_INDEX[last] < OBS_INDEX[first]:
+        raise ValueError(f"observation column {last!r} comes before {first!r}")
+    return slice(OBS_INDEX[first], OBS_INDEX[last] + 1)
+
+
+#: named groups of observation columns, derived from :data:`OBS_INDEX` (the one place of the column numbers)
+OBS_SLICES: dict[str, slice] = {
+    "e": obs_slice("e_fwd", "e_lat"),
+    "e_dot": obs_slice("e_dot_fwd", "e_dot_lat"),
+    "sync": obs_slice("sync_x", "sync_prev_dot_y"),  # ε_i, ε_{i−1}, ε̇_i, ε̇_{i−1}: what neighbours share
+    "qd_dot": obs_slice("qd_dot_fwd", "qd_dot_lat"),
+    "qd_ddot": obs_slice("qd_ddot_fwd", "qd_ddot_lat"),
+    "c": obs_slice("c_x", "c_y"),
+    "c_dot": obs_slice("c_dot_x", "c_dot_y"),
+    "c_ddot": obs_slice("c_ddot_x", "c_ddot_y"),
+}
+_I = OBS_INDEX
+# (first column, world-frame vector rotated into the body frame) and (first column, shape-frame vector)
+_BODY_PAIRS = tuple((_I[f"{n}_fwd"], _I[f"{n}_lat"]) for n in ("e", "e_dot", "qd_dot", "qd_ddot"))
+_WORLD_PAIRS = tuple((_I[f"{n}_x"], _I[f"{n}_y"]) for n in ("sync", "sync_dot", "c", "c_dot", "c_ddot"))
+# ε_{i−1} columns, each filled from the ε_i column of the previous robot
+_RING_PREV = tuple((_I[f"sync{d}_{a}"], _I[f"sync_prev{d}_{a}"]) for d in ("", "_dot") for a in ("x", "y"))
 
 ROBOT_STATE_NAMES = ("x", "y", "cos_theta", "sin_theta", "v", "omega", "e_x", "e_y", "sync_x", "sync_y", "qd_x", "qd_y")
 GLOBAL_STATE_NAMES = ("time_fraction", "shape_power", "shape_power_dot", "centre_x", "centre_y")
@@ -136,27 +172,29 @@ def build_observation(
     cos_t = np.cos(state[..., THETA])
     sin_t = np.sin(state[..., THETA])
     neg_sin = -sin_t
-    rows[0] = state[..., V]
-    rows[1] = state[..., OMEGA]
-    rows[2] = cos_t
-    rows[3] = sin_t
+    rows[_I["v"]] = state[..., V]
+    rows[_I["omega"]] = state[..., OMEGA]
+    rows[_I["cos_theta"]] = cos_t
+    rows[_I["sin_theta"]] = sin_t
     t1, t2 = np.empty((B, N)), np.empty((B, N))
-    for col, vec in ((4, err.e), (6, err.e_dot), (16, targets.q_dot), (18, targets.q_ddot)):
+    body = (err.e, err.e_dot, targets.q_dot, targets.q_ddot)
+    for (col, col_lat), vec in zip(_BODY_PAIRS, body, strict=True):
         vx, vy = vec[..., 0], vec[..., 1]  # to_body, row by row
         np.multiply(cos_t, vx, out=t1)
         t1 += np.multiply(sin_t, vy, out=t2)
         rows[col] = t1
         np.multiply(neg_sin, vx, out=t1)
         t1 += np.multiply(cos_t, vy, out=t2)
-        rows[col + 1] = t1
-    for col, vec in ((8, err.sync), (12, err.sync_dot), (20, targets.c), (22, targets.c_dot), (24, targets.c_ddot)):
-        rows[col] = vec[..., 0]
-        rows[col + 1] = vec[..., 1]
-    for col in (8, 9, 12, 13):
-        _ring_prev_into(rows[col + 2], rows[col])
-    rows[26] = targets.power[:, None]
-    rows[27] = targets.power_dot[:, None]
-    rows[28] = np.asarray(time_fraction)[:, None]
+        rows[col_lat] = t1
+    world = (err.sync, err.sync_dot, targets.c, targets.c_dot, targets.c_ddot)
+    for (col_x, col_y), vec in zip(_WORLD_PAIRS, world, strict=True):
+        rows[col_x] = vec[..., 0]
+        rows[col_y] = vec[..., 1]
+    for src, dst in _RING_PREV:
+        _ring_prev_into(rows[dst], rows[src])
+    rows[_I["shape_power"]] = targets.power[:, None]
+    rows[_I["shape_power_dot"]] = targets.power_dot[:, None]
+    rows[_I["time_fraction"]] = np.asarray(time_fraction)[:, None]
     obs = np.empty((B, N, OBS_DIM), dtype=np.float32)
     obs[...] = rows.transpose(1, 2, 0)
     return obs

@@ -18,15 +18,17 @@ environment without randomisation consumes no random numbers for it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from ._deprecation import deprecated_alias
 from ._validate import check_range_pair
 
-__all__ = ["DomainRandomization", "RANDOMIZED_FIELDS", "field_scales", "sample_scales"]
+__all__ = ["DomainRandomisation", "RANDOMISED_FIELDS", "field_scales", "sample_scales"]
 
 #: factor name -> the :class:`~sync_formation_env.params.RobotParams` fields it multiplies.
-RANDOMIZED_FIELDS: dict[str, tuple[str, ...]] = {
+RANDOMISED_FIELDS: dict[str, tuple[str, ...]] = {
     "mass": ("body_mass", "wheel_mass"),
     "inertia": ("body_inertia",),
     "wheel_radius": ("wheel_radius",),
@@ -36,7 +38,7 @@ _FACTOR_BOUNDS = (0.1, 10.0)
 
 
 @dataclass(frozen=True)
-class DomainRandomization:
+class DomainRandomisation:
     """Ranges ``(low, high)`` of the per-robot multiplicative factors, each within [0.1, 10].
 
     :param mass: factor on ``m_c`` and ``m_w``.
@@ -51,23 +53,27 @@ class DomainRandomization:
     half_axle: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
-        for name in RANDOMIZED_FIELDS:
+        for name in RANDOMISED_FIELDS:
             pair = check_range_pair(f"randomization.{name}", getattr(self, name), *_FACTOR_BOUNDS)
             object.__setattr__(self, name, pair)
 
     @property
     def enabled(self) -> bool:
         """Whether any range is wider than a point or differs from 1."""
-        return any(getattr(self, n) != (1.0, 1.0) for n in RANDOMIZED_FIELDS)
+        return any(getattr(self, n) != (1.0, 1.0) for n in RANDOMISED_FIELDS)
 
 
-def sample_scales(spec: DomainRandomization, rng: np.random.Generator, n_robots: int) -> dict[str, np.ndarray]:
+def sample_scales(spec: DomainRandomisation, rng: np.random.Generator, n_robots: int) -> dict[str, np.ndarray]:
     """Draw one factor per robot for every factor whose range is not ``(1, 1)``.
+
+    :param spec: the ranges.
+    :param rng: the environment's generator.
+    :param n_robots: ``N``.
 
     :returns: factor name -> array of shape ``(N,)`` (absent names mean factor 1).
     """
     out: dict[str, np.ndarray] = {}
-    for name in RANDOMIZED_FIELDS:
+    for name in RANDOMISED_FIELDS:
         low, high = getattr(spec, name)
         if (low, high) != (1.0, 1.0):
             out[name] = rng.uniform(low, high, size=n_robots)
@@ -75,5 +81,16 @@ def sample_scales(spec: DomainRandomization, rng: np.random.Generator, n_robots:
 
 
 def field_scales(factors: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Factors by name -> factors by :class:`RobotParams` field name."""
-    return {f: v for name, v in factors.items() for f in RANDOMIZED_FIELDS[name]}
+    """Factors by name -> factors by :class:`RobotParams` field name.
+
+    :param factors: factor name -> per-robot factors.
+    """
+    return {f: v for name, v in factors.items() for f in RANDOMISED_FIELDS[name]}
+
+
+#: deprecated American spellings -> the names they stand for (same objects)
+_DEPRECATED = {"DomainRandomization": "DomainRandomisation", "RANDOMIZED_FIELDS": "RANDOMISED_FIELDS"}
+
+
+def __getattr__(name: str) -> Any:
+    return deprecated_alias(__name__, name, _DEPRECATED, globals())

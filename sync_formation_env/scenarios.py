@@ -20,10 +20,11 @@ from typing import Any
 import numpy as np
 
 from .config import EnvConfig
-from .disturbances import Disturbance
+from .disturbances import Disturbance, DisturbanceSpec
 from .formation import CircleCentre, ExponentialApproach, FixedCentre, FormationSpec, Sinusoid, default_phi
-from .randomization import DomainRandomization
+from .randomization import DomainRandomisation
 from .sensing import SensingSpec
+from .slip import SlipSpec
 
 __all__ = ["SCENARIOS", "make_config", "register_scenario", "scenario_names"]
 
@@ -61,7 +62,7 @@ def _asymmetric() -> EnvConfig:
 def _mismatch() -> EnvConfig:
     return dataclasses.replace(
         _paper(),
-        randomization=DomainRandomization(
+        randomization=DomainRandomisation(
             mass=(0.7, 1.3), inertia=(0.6, 1.4), wheel_radius=(0.95, 1.05), half_axle=(0.95, 1.05)
         ),
         torque_limit=30.0,
@@ -85,11 +86,14 @@ def _noisy() -> EnvConfig:
 def _slippery() -> EnvConfig:
     return dataclasses.replace(
         _paper(),
+        slip=SlipSpec(friction_coefficient=0.3),
         friction_coefficient=0.3,
-        disturbances=(
-            Disturbance(kind="impulse", start=3.0, force=(0.0, 4000.0), robots=(0,)),  # 4000 N · 5 ms = 20 N·s
-            Disturbance(kind="step", start=5.0, duration=1.0, force=(60.0, 0.0), robots=(2,)),
-            Disturbance(kind="periodic", start=2.0, duration=4.0, period=1.0, torque=20.0, robots=(1,)),
+        disturbances=DisturbanceSpec(
+            pushes=(
+                Disturbance(kind="impulse", start=3.0, force=(0.0, 4000.0), robots=(0,)),  # 4000 N · 5 ms = 20 N·s
+                Disturbance(kind="step", start=5.0, duration=1.0, force=(60.0, 0.0), robots=(2,)),
+                Disturbance(kind="periodic", start=2.0, duration=4.0, period=1.0, torque=20.0, robots=(1,)),
+            )
         ),
     )
 

@@ -26,13 +26,22 @@ zero the observation is exactly the noise-free one.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._validate import check_int_nonneg, check_nonneg, check_probability
-from .errors import FormationErrors, ring_next, ring_prev
+from .errors import FormationErrors, compute_errors, ring_next, ring_prev
+from .observation import OBS_SLICES
+from .options import EngineOption, ObservationView
 
-__all__ = ["SensingSpec", "MessageChannel", "broadcast_of", "measure"]
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from .config import EnvConfig
+
+__all__ = ["SensingSpec", "SensingOption", "MessageChannel", "broadcast_of", "measure", "SYNC_COLUMNS"]
+
+#: the observation columns that neighbour messages feed: ε_i, ε_{i−1}, ε̇_i, ε̇_{i−1}
+SYNC_COLUMNS = OBS_SLICES["sync"]
 
 _MAX_DELAY = 1000
 
@@ -70,15 +79,73 @@ class SensingSpec:
 
     @property
     def noisy(self) -> bool:
+        """Whether any measurement is noisy."""
         return bool(np.any(self.noise_std > 0))
 
     @property
     def messages_imperfect(self) -> bool:
+        """Whether neighbour messages are delayed or dropped."""
         return self.message_delay > 0 or self.message_drop_prob > 0
 
     @property
     def enabled(self) -> bool:
+        """Whether observations differ from the perfect ones."""
         return self.noisy or self.messages_imperfect
+
+    def check_config(self, config: EnvConfig) -> None:
+        """Nothing to check against the rest of the settings.
+
+        :param config: the environment settings.
+        """
+
+    def make_option(self, config: EnvConfig, batch_size: int) -> SensingOption | None:
+        """The engine option (``None`` with perfect sensing and messages).
+
+        :param config: the environment settings.
+        :param batch_size: ``B``.
+        """
+        return SensingOption(self, batch_size, config.n_robots) if self.enabled else None
+
+
+class SensingOption(EngineOption):
+    """Sensing inside the engine: the robots observe their measured state, and their neighbours through messages.
+
+    Rewards and termination keep the true state; only the observation changes.
+
+    :param spec: the sensing model.
+    :param batch_size: ``B``.
+    :param n_robots: ``N``.
+    """
+
+    def __init__(self, spec: SensingSpec, batch_size: int, n_robots: int) -> None:
+        super().__init__(batch_size, n_robots)
+        self.spec = spec
+        self.channel = MessageChannel(spec, batch_size, n_robots)
+
+    def measure(self, view: ObservationView) -> None:
+        spec = self.spec
+        if not spec.noisy:
+            view.measured_state = view.robot_state
+            return
+        if view.ids is None:  # a step: every environment measures anew
+            view.measured_state = measure(view.robot_state, spec, view.rngs)  # type: ignore[arg-type]
+        else:  # a reset: the reset environments measure anew (a copy; the others keep their measurement)
+            measured = view.measured_state.copy()
+            rngs = [view.rngs[i] for i in view.ids]
+            measured[view.ids] = measure(view.robot_state[view.ids], spec, rngs)  # type: ignore[arg-type]
+            view.measured_state = measured
+        view.seen_state = view.measured_state[view.ids] if view.partial else view.measured_state
+        view.seen_errors = compute_errors(view.seen_state, view.targets, lateral_velocity=view.lateral_velocity)
+
+    def amend_observation(self, view: ObservationView, obs: np.ndarray) -> None:
+        if not self.spec.messages_imperfect:
+            return
+        message = broadcast_of(view.seen_errors)
+        if view.ids is None:
+            self.channel.transmit(message, view.rngs)  # type: ignore[arg-type]
+        else:
+            self.channel.reset(view.ids, message if view.partial else message[view.ids])
+        obs[..., SYNC_COLUMNS] = self.channel.sync_terms(view.seen_errors, view.ids if view.partial else None)
 
 
 def measure(state: np.ndarray, spec: SensingSpec, rngs: list[np.random.Generator]) -> np.ndarray:

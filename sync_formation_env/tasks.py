@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .config import EnvConfig, RewardWeights
+from .disturbances import DisturbanceSpec
 from .scenarios import make_config
 from .seeds import TEST_SEEDS, VALIDATION_SEEDS
 
@@ -281,7 +282,7 @@ def _slippery_at(control_dt: float) -> dict[str, Any]:
             f = tuple(x * base.control_dt / control_dt for x in d.force)
             d = dataclasses.replace(d, force=f)  # type: ignore[arg-type]
         pushes.append(d)
-    return {"disturbances": tuple(pushes)}
+    return {"disturbances": DisturbanceSpec(pushes=tuple(pushes))}
 
 
 def _noisy_at(control_dt: float) -> dict[str, Any]:

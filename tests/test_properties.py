@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from sync_formation_env import Engine, make_config, scenario_names
 from sync_formation_env.actuators import ActuatorSpec
 from sync_formation_env.disturbances import DISTURBANCE_KINDS, Disturbance
-from sync_formation_env.randomization import DomainRandomization
+from sync_formation_env.randomization import DomainRandomisation
 from sync_formation_env.sensing import SensingSpec
 
 SETTINGS = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -38,7 +38,7 @@ def configs(draw, slip=None):
         max_position_error=math.inf,
     )
     if draw(st.booleans()):
-        kw["randomization"] = DomainRandomization(
+        kw["randomization"] = DomainRandomisation(
             mass=draw(_range(0.3, 3.0)),
             inertia=draw(_range(0.3, 3.0)),
             wheel_radius=draw(_range(0.5, 2.0)),
