@@ -5,7 +5,7 @@ N nonholonomic wheeled mobile robots must track desired positions on a super-ell
 changes in time (SPEC §2) while keeping the formation synchronised with their ring neighbours.
 The physics is the reduced Lagrangian model of a differential-drive robot with wheel inertia,
 torque saturation and RK4 integration (SPEC §1); robots never slip sideways unless the optional
-friction limit (``friction_coefficient``, :mod:`sync_formation_env.slip`) is set. Further optional
+friction limit (``slip``, :mod:`sync_formation_env.slip`) is set. Further optional
 robustness settings: domain randomisation, actuator lag and delay, sensing noise and neighbour-message
 delay/drops, external disturbances (see docs/environment.md, "Scenarios and robustness options").
 
@@ -14,7 +14,7 @@ delay/drops, external disturbances (see docs/environment.md, "Scenarios and robu
 
 ## Action Space
 ``Box(-1, 1, (2,), float32)`` per robot: the wheel torques ``(τ_R, τ_L) / τ_max`` (``action_mode=
-"normalized"``, the default; ``τ_max = torque_limit = 50 N·m``). With ``action_mode="physical"``
+"normalised"``, the default; ``"normalized"`` is a deprecated alias; ``τ_max = torque_limit = 50 N·m``). With ``action_mode="physical"``
 the action is the torque itself in N·m, ``Box(-τ_max, τ_max)`` (``τ_max`` may be ``inf``).
 Out-of-range actions are **clipped** to the box; actions with NaN/inf, a wrong shape, or a missing
 or unknown agent raise ``ValueError`` and leave the environment untouched.
@@ -49,7 +49,7 @@ step: the table is :data:`sync_formation_env.info.INFO_KEYS` (and the Info table
 
 ## Arguments
 ``scenario`` (a preset name, see :mod:`sync_formation_env.scenarios`, or an ``EnvConfig``),
-``render_mode`` (``None``, ``"rgb_array"``, ``"human"``), ``render_size`` (pixels), and any field of
+``render_mode`` (``None`` or one of :data:`~sync_formation_env.rendering.RENDER_MODES`: ``"rgb_array"``, ``"human"``), ``render_size`` (pixels), and any field of
 :class:`~sync_formation_env.config.EnvConfig` as a keyword override.
 
 ## Version History
@@ -72,18 +72,20 @@ from .dynamics import THETA
 from .engine import Engine, StepResult
 from .info import agent_infos, batched_infos, robot_param_arrays
 from .observation import OBS_DIM
-from .rendering import Renderer
+from .rendering import RENDER_FPS, Renderer
+from .rendering import RENDER_MODES as _MODES
 from .scenarios import make_config
 
 __all__ = ["SyncFormationEnv", "RENDER_MODES"]
 
-RENDER_MODES = (None, "rgb_array", "human")
+#: accepted ``render_mode`` values (:data:`sync_formation_env.rendering.RENDER_MODES` and ``None``)
+RENDER_MODES = (None, *_MODES)
 
 
 class SyncFormationEnv(ParallelEnv):
     """The parallel environment (see the module docstring for the full MDP specification)."""
 
-    metadata = {"name": "sync_formation_v0", "render_modes": ["rgb_array", "human"], "render_fps": 25,
+    metadata = {"name": "sync_formation_v0", "render_modes": list(_MODES), "render_fps": RENDER_FPS,
                 "is_parallelizable": True}  # fmt: skip
 
     def __init__(

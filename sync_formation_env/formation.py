@@ -22,6 +22,8 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from ._validate import is_real
+
 __all__ = [
     "Schedule",
     "Constant",
@@ -146,7 +148,7 @@ class Sinusoid:
 
 def as_schedule(name: str, value: float | Schedule) -> Schedule:
     """Accept a float (a :class:`Constant`) or a schedule object."""
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
+    if is_real(value):
         return Constant(float(value))
     if isinstance(value, Schedule):
         return value

@@ -41,7 +41,7 @@ INFO_KEYS: dict[str, tuple[tuple[int, ...], str, str]] = {
     "reward_position": ((), "–", "−w_pos ‖e_i‖²"),
     "reward_sync": ((), "–", "−w_sync · ½(‖ε_i‖² + ‖ε_{i−1}‖²)"),
     "reward_effort": ((), "–", "−w_eff · ½‖τ_i / τ_ref‖²"),
-    "lateral_velocity": ((), "m/s", "skid speed (0 unless `friction_coefficient` is set)"),
+    "lateral_velocity": ((), "m/s", "skid speed (0 unless `slip` is set)"),
     "slipping": ((), "bool", "the friction limit was reached during the step"),
     "robot_params": ((5,), "kg, kg·m², m, m, kg·m²", "actual m, I, r, b, I_w (`ROBOT_PARAM_NAMES`)"),
     "param_factors": ((4,), "–", "drawn factors on mass, inertia, wheel radius, half axle (`PARAM_FACTOR_NAMES`)"),
@@ -66,14 +66,24 @@ def robot_param_arrays(engine: Engine) -> tuple[np.ndarray, np.ndarray]:
 
 
 def batched_infos(
-    engine: Engine, res: StepResult, state: np.ndarray, params: np.ndarray, factors: np.ndarray
+    engine: Engine,
+    res: StepResult,
+    state: np.ndarray,
+    params: np.ndarray,
+    factors: np.ndarray,
+    lateral_velocity: np.ndarray | None = None,
+    slipping: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """Every :data:`INFO_KEYS` entry for all ``B`` environments (arrays of the engine, not copied).
+    """Every :data:`INFO_KEYS` entry for all ``B`` environments (arrays of the engine, not copied): the one
+    builder of the info of both faces, the PettingZoo environment and :class:`BatchedEnv`.
 
-    :param engine: the engine that produced ``res`` (for the slip arrays).
+    :param engine: the engine that produced ``res`` (for its lateral channel).
     :param res: the step's (or reset's) result.
     :param state: the robot state ``(B, N, 5)`` the entries describe (before an auto-reset overwrote it).
-    :param params: ``(B, N, 5)`` from :func:`robot_param_arrays`; :param factors: ``(B, N, 4)`` likewise.
+    :param params: ``(B, N, 5)`` from :func:`robot_param_arrays`.
+    :param factors: ``(B, N, 4)`` from :func:`robot_param_arrays`.
+    :param lateral_velocity: ``(B, N)`` lateral velocities the entries describe (default: the engine's).
+    :param slipping: ``(B, N)`` skid flags the entries describe (default: the engine's).
     """
     return {
         "pose": state[..., : THETA + 1],
@@ -86,8 +96,8 @@ def batched_infos(
         "reward_position": res.reward_terms.position,
         "reward_sync": res.reward_terms.sync,
         "reward_effort": res.reward_terms.effort,
-        "lateral_velocity": engine.lateral_velocity,
-        "slipping": engine.slipping,
+        "lateral_velocity": engine.lateral_velocity if lateral_velocity is None else lateral_velocity,
+        "slipping": engine.slipping if slipping is None else slipping,
         "robot_params": params,
         "param_factors": factors,
         "time": res.time,

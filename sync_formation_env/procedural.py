@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import check_range_pair
+from ._validate import check_range_pair, is_real
 from .config import EnvConfig
 from .formation import CircleCentre, Constant, ExponentialApproach, FixedCentre, FormationSpec, LineCentre, Sinusoid
 
@@ -62,7 +62,7 @@ _MAX_ROBOTS = 32
 
 
 def _is_real(value: object) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    return is_real(value) and math.isfinite(value)  # type: ignore[arg-type]
 
 
 def _check_int_pair(name: str, value: object, lo: int, hi: int) -> tuple[int, int]:
@@ -202,7 +202,7 @@ def is_symmetric(phi: np.ndarray | tuple[float, ...], tolerance: float = 0.1) ->
     :param tolerance: the tolerance [rad], > 0.
     """
     phi = np.asarray(phi, dtype=float).ravel()
-    if not (isinstance(tolerance, (int, float)) and tolerance > 0):
+    if not (is_real(tolerance) and tolerance > 0):  # type: ignore[operator]
         raise ValueError(f"tolerance must be > 0 rad, got {tolerance!r}")
     w = np.sort(np.mod(phi, 2 * math.pi))
     gaps = np.diff(np.concatenate([w, w[:1] + 2 * math.pi]))

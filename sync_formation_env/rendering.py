@@ -13,7 +13,14 @@ import numpy as np
 
 from .formation import FormationSpec, shape_curve
 
-__all__ = ["Renderer", "ROBOT_COLOURS"]
+__all__ = ["Renderer", "ROBOT_COLOURS", "RENDER_MODES", "BATCHED_RENDER_MODES", "RENDER_FPS"]
+
+#: the render modes of the PettingZoo environment (``None``, no rendering, is also accepted)
+RENDER_MODES: tuple[str, ...] = ("rgb_array", "human")
+#: the render modes of :class:`~sync_formation_env.vector.BatchedEnv` (frames only: no window)
+BATCHED_RENDER_MODES: tuple[str, ...] = tuple(m for m in RENDER_MODES if m != "human")
+#: frames per second of the rendered video (``metadata["render_fps"]``)
+RENDER_FPS = 25
 
 ROBOT_COLOURS = np.array(
     [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189],

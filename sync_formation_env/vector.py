@@ -47,7 +47,7 @@ from .dynamics import THETA
 from .engine import Engine, StepResult
 from .info import batched_infos, robot_param_arrays
 from .observation import OBS_DIM
-from .rendering import Renderer
+from .rendering import BATCHED_RENDER_MODES, RENDER_FPS, Renderer
 from .scenarios import make_config
 
 __all__ = ["BatchedEnv", "BatchedEnvLike", "EPISODE_KEYS", "episode_seeds"]
@@ -74,7 +74,8 @@ EPISODE_KEYS = (
     "team_final_sync_error", "termination_reason",
 )  # fmt: skip
 
-RENDER_MODES = (None, "rgb_array")
+#: accepted ``render_mode`` values (:data:`sync_formation_env.rendering.BATCHED_RENDER_MODES` and ``None``)
+RENDER_MODES = (None, *BATCHED_RENDER_MODES)
 
 
 def episode_seeds(seed: int | Sequence[int] | None, num_envs: int) -> list[int | None]:
@@ -144,7 +145,7 @@ class BatchedEnv:
     :param settings: any :class:`~sync_formation_env.config.EnvConfig` field as a keyword override.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    metadata = {"render_modes": list(BATCHED_RENDER_MODES), "render_fps": RENDER_FPS}
 
     def __init__(
         self,
@@ -257,8 +258,7 @@ class BatchedEnv:
             self._clear_stats(ids)
             obs = self.engine.reset([self._rngs[j] for j in ids], env_ids=ids).obs  # type: ignore[misc]
             self._robot_params, self._param_factors = robot_param_arrays(self.engine)
-        infos = batched_infos(self.engine, res, state, params, factors)
-        infos["lateral_velocity"], infos["slipping"] = lateral, slipping
+        infos = batched_infos(self.engine, res, state, params, factors, lateral, slipping)
         infos["reset_mask"] = done
         infos["final_observation"] = res.obs
         infos["episode"] = episode
