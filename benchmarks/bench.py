@@ -413,14 +413,17 @@ def compare(reference: Path, s: BenchSettings, rounds: int) -> dict[str, Any]:
 
 def format_comparison(result: dict[str, Any]) -> str:
     """The comparison as a Markdown table: the ranges over the rounds and the ratio this / reference."""
-    lines = ["| metric | B | reference [per s] | this [per s] | this / reference |", "|---|---|---|---|---|"]
+    lines = [
+        "| metric | B | reference [per s] | this [per s] | this / reference: range (median) |",
+        "|---|---|---|---|---|",
+    ]
     for m in CORE_METRICS:
         for B, ratio in result["ratios"][m].items():
             ref = [run[m][B] for run in result["reference"]]
             new = [run[m][B] for run in result["this"]]
             lines.append(
                 f"| {m} | {B} | {_fmt(min(ref))} – {_fmt(max(ref))} | {_fmt(min(new))} – {_fmt(max(new))} | "
-                f"{min(ratio):.2f} – {max(ratio):.2f} |"
+                f"{min(ratio):.2f} – {max(ratio):.2f} ({float(np.median(ratio)):.2f}) |"
             )
     return "\n".join(lines)
 

@@ -24,7 +24,16 @@ from .config import EnvConfig, is_normalised
 from .errors import FormationErrors, compute_errors
 from .formation import FormationTargets, evaluate_formation
 from .observation import build_observation, build_state, observation_bounds, state_bounds
-from .options import HOOKS, EngineOption, ObservationView, PhysicsStep, build_options, overridden_hooks
+from .options import (
+    HOOKS,
+    OBSERVATION_HOOKS,
+    PHYSICS_HOOKS,
+    EngineOption,
+    ObservationView,
+    PhysicsStep,
+    build_options,
+    overridden_hooks,
+)
 from .randomization import RANDOMISED_FIELDS, field_scales, sample_scales
 from .reward import RewardTerms, compute_reward, termination_penalty, worst_reward_where_non_finite
 from .velocity import velocity_loop_torque
@@ -36,7 +45,6 @@ __all__ = ["Engine", "StepResult", "TERMINATION_REASONS", "action_box"]
 #: finite but an observation entry overflowed float32 (so the policy could not be shown it).
 TERMINATION_REASONS = ("", "position_error_bound", "non_finite_state", "observation_overflow")
 _REASON_ERROR, _REASON_NONFINITE, _REASON_OBS_OVERFLOW = 1, 2, 3
-_PHYSICS_HOOKS = ("command", "motor_torque", "forces", "after_physics", "finish")
 _OBS_CLAMP = 1e6  # non-finite observation entries (only after such a termination) are clamped to ±this
 
 
@@ -138,8 +146,8 @@ class Engine:
         #: the enabled robustness options, in config field order
         self.options: tuple[EngineOption, ...] = build_options(config, batch_size)
         self._hooks = {h: overridden_hooks(self.options, h) for h in HOOKS}
-        self._physics = any(self._hooks[h] for h in _PHYSICS_HOOKS)
-        self._observing = bool(self._hooks["measure"] or self._hooks["amend_observation"])
+        self._physics = any(self._hooks[h] for h in PHYSICS_HOOKS)
+        self._observing = any(self._hooks[h] for h in OBSERVATION_HOOKS)
         self._lateral = any(o.lateral_motion for o in self.options)
 
     @property

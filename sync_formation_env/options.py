@@ -41,10 +41,17 @@ from .params import PhysicalParams
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from .config import EnvConfig
 
-__all__ = ["EngineOption", "OptionSpec", "PhysicsStep", "ObservationView", "HOOKS", "build_options", "option_specs"]
+__all__ = [
+    "EngineOption", "OptionSpec", "PhysicsStep", "ObservationView", "HOOKS", "build_options", "option_specs",
+    "overridden_hooks", "PHYSICS_HOOKS", "OBSERVATION_HOOKS",
+]  # fmt: skip
 
-#: the hooks of :class:`EngineOption`, in calling order
-HOOKS = ("reset", "command", "motor_torque", "forces", "after_physics", "finish", "measure", "amend_observation")
+#: the hooks of :class:`EngineOption` that act on the physics of a step, in calling order
+PHYSICS_HOOKS = ("command", "motor_torque", "forces", "after_physics", "finish")
+#: the hooks that act on what the robots observe, in calling order
+OBSERVATION_HOOKS = ("measure", "amend_observation")
+#: every hook of :class:`EngineOption`, in calling order
+HOOKS = ("reset", *PHYSICS_HOOKS, *OBSERVATION_HOOKS)
 
 
 @dataclass

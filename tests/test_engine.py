@@ -5,9 +5,10 @@ import pytest
 
 from sync_formation_env import Engine, make_config
 from sync_formation_env.actuators import ActuatorSpec
-from sync_formation_env.disturbances import Disturbance
+from sync_formation_env.disturbances import Disturbance, DisturbanceSpec
 from sync_formation_env.randomization import DomainRandomisation
 from sync_formation_env.sensing import SensingSpec
+from sync_formation_env.slip import SlipSpec
 
 ALL_OPTIONS = dict(
     randomization=DomainRandomisation(
@@ -15,11 +16,13 @@ ALL_OPTIONS = dict(
     ),
     actuators=ActuatorSpec(motor_time_constant=0.03, control_delay=2),
     sensing=SensingSpec(0.02, 0.02, 0.05, 0.05, message_delay=3, message_drop_prob=0.3),
-    disturbances=(
-        Disturbance("impulse", start=0.3, force=(0.0, 5000.0), robots=(1,)),
-        Disturbance("periodic", start=0.1, force=(80.0, -40.0), torque=15.0, period=0.4),
+    disturbances=DisturbanceSpec(
+        (
+            Disturbance("impulse", start=0.3, force=(0.0, 5000.0), robots=(1,)),
+            Disturbance("periodic", start=0.1, force=(80.0, -40.0), torque=15.0, period=0.4),
+        )
     ),
-    friction_coefficient=0.3,
+    slip=SlipSpec(0.3),
     frame_skip=2,
 )
 

@@ -11,6 +11,7 @@ from sync_formation_env.config import RewardWeights
 from sync_formation_env.engine import TERMINATION_REASONS
 from sync_formation_env.env import parallel_env
 from sync_formation_env.reward import NON_FINITE_TERM_REWARD
+from sync_formation_env.slip import SlipSpec
 from sync_formation_env.vector import BatchedEnv
 
 
@@ -101,7 +102,7 @@ def test_lambda1_with_ample_grip_equals_the_no_slip_one(frame_skip):
     """With μ so large that the robot always grips, λ1 is reported at the same instant as without slip."""
     actions = np.random.default_rng(2).uniform(-1, 1, (200, 1, 4, 2))
     ref = Engine(make_config("paper", frame_skip=frame_skip), 1)
-    grip = Engine(make_config("paper", frame_skip=frame_skip, friction_coefficient=1e6), 1)
+    grip = Engine(make_config("paper", frame_skip=frame_skip, slip=SlipSpec(1e6)), 1)
     for e in (ref, grip):
         e.reset([np.random.default_rng(0)])
     worst = 0.0

@@ -13,9 +13,10 @@ from hypothesis import strategies as st
 
 from sync_formation_env import Engine, make_config, scenario_names
 from sync_formation_env.actuators import ActuatorSpec
-from sync_formation_env.disturbances import DISTURBANCE_KINDS, Disturbance
+from sync_formation_env.disturbances import DISTURBANCE_KINDS, Disturbance, DisturbanceSpec
 from sync_formation_env.randomization import DomainRandomisation
 from sync_formation_env.sensing import SensingSpec
+from sync_formation_env.slip import SlipSpec
 
 SETTINGS = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 STEPS = 60
@@ -51,18 +52,20 @@ def configs(draw, slip=None):
             *(draw(st.floats(0.0, 0.5)) for _ in range(4)), draw(st.integers(0, 6)), draw(st.floats(0.0, 0.95))
         )
     if draw(st.booleans()):
-        kw["disturbances"] = tuple(
-            Disturbance(
-                kind=draw(st.sampled_from(DISTURBANCE_KINDS)),
-                start=draw(st.floats(0.0, 0.2)),
-                force=(draw(st.floats(-1e4, 1e4)), draw(st.floats(-1e4, 1e4))),
-                torque=draw(st.floats(-1e3, 1e3)),
-                period=draw(st.floats(0.01, 1.0)),
+        kw["disturbances"] = DisturbanceSpec(
+            tuple(
+                Disturbance(
+                    kind=draw(st.sampled_from(DISTURBANCE_KINDS)),
+                    start=draw(st.floats(0.0, 0.2)),
+                    force=(draw(st.floats(-1e4, 1e4)), draw(st.floats(-1e4, 1e4))),
+                    torque=draw(st.floats(-1e3, 1e3)),
+                    period=draw(st.floats(0.01, 1.0)),
+                )
+                for _ in range(draw(st.integers(1, 3)))
             )
-            for _ in range(draw(st.integers(1, 3)))
         )
     use_slip = draw(st.booleans()) if slip is None else slip
-    kw["friction_coefficient"] = draw(st.floats(0.01, 2.0)) if use_slip else None  # also overrides a preset's
+    kw["slip"] = SlipSpec(draw(st.floats(0.01, 2.0)) if use_slip else None)  # also overrides a preset's
     scenario = draw(st.sampled_from(scenario_names()))
     base = make_config(scenario).formation
     if n != make_config(scenario).n_robots and base.phi is not None:

@@ -7,13 +7,13 @@ import pytest
 
 from sync_formation_env import Engine, FixedCentre, FormationSpec, make_config, parallel_env
 from sync_formation_env.actuators import ActuatorSpec
-from sync_formation_env.disturbances import Disturbance
+from sync_formation_env.disturbances import Disturbance, DisturbanceSpec
 from sync_formation_env.formation import default_phi
 from sync_formation_env.info import PARAM_FACTOR_NAMES, ROBOT_PARAM_NAMES
 from sync_formation_env.observation import OBS_INDEX
 from sync_formation_env.randomization import DomainRandomisation
 from sync_formation_env.sensing import SensingSpec
-from sync_formation_env.slip import GRAVITY
+from sync_formation_env.slip import GRAVITY, SlipSpec
 
 # a formation that does not move (m constant), so a robot left alone stays put
 STILL = FormationSpec(power=1.0, a=3.0, b=3.0, centre=FixedCentre())
@@ -46,7 +46,10 @@ def test_motor_lag_is_the_exact_first_order_step_response():
 
 def test_longitudinal_push_and_yaw_torque_follow_the_reduced_dynamics():
     f, tz, n = 90.0, 12.0, 50
-    eng = _engine(disturbances=(Disturbance("step", force=(f, 0.0), torque=tz, robots=(2,)),), initial_heading=0.0)
+    eng = _engine(
+        disturbances=DisturbanceSpec((Disturbance("step", force=(f, 0.0), torque=tz, robots=(2,)),)),
+        initial_heading=0.0,
+    )
     start = eng.robot_state.copy()
     for _ in range(n):
         eng.step(np.zeros((1, 4, 2)))
@@ -61,7 +64,7 @@ def test_longitudinal_push_and_yaw_torque_follow_the_reduced_dynamics():
 
 def test_impulse_delivers_force_times_one_step():
     f = 4000.0
-    eng = _engine(disturbances=(Disturbance("impulse", start=0.012, force=(f, 0.0)),))
+    eng = _engine(disturbances=DisturbanceSpec((Disturbance("impulse", start=0.012, force=(f, 0.0)),)))
     for _ in range(10):
         eng.step(np.zeros((1, 4, 2)))
     dt = eng.config.control_dt
@@ -69,7 +72,7 @@ def test_impulse_delivers_force_times_one_step():
 
 
 def test_lateral_push_without_slip_is_held_by_the_constraint():
-    eng = _engine(disturbances=(Disturbance("step", force=(0.0, 500.0)),))
+    eng = _engine(disturbances=DisturbanceSpec((Disturbance("step", force=(0.0, 500.0)),)))
     start = eng.robot_state.copy()
     for _ in range(20):
         res = eng.step(np.zeros((1, 4, 2)))
@@ -80,7 +83,7 @@ def test_lateral_push_without_slip_is_held_by_the_constraint():
 @pytest.mark.parametrize("force", [50.0, 400.0])
 def test_lateral_push_skids_only_beyond_the_friction_limit(force):
     mu, n = 0.3, 30
-    eng = _engine(disturbances=(Disturbance("step", force=(0.0, force)),), friction_coefficient=mu)
+    eng = _engine(disturbances=DisturbanceSpec((Disturbance("step", force=(0.0, force)),)), slip=SlipSpec(mu))
     y0 = eng.robot_state[0, :, 1].copy()
     for _ in range(n):
         res = eng.step(np.zeros((1, 4, 2)))
@@ -104,7 +107,7 @@ def test_lateral_push_skids_only_beyond_the_friction_limit(force):
 
 def test_ample_grip_reproduces_the_no_slip_trajectory_exactly():
     actions = np.random.default_rng(2).uniform(-1, 1, (300, 1, 4, 2))
-    ref, grip = Engine(make_config("paper"), 1), Engine(make_config("paper", friction_coefficient=1e6), 1)
+    ref, grip = Engine(make_config("paper"), 1), Engine(make_config("paper", slip=SlipSpec(1e6)), 1)
     for e in (ref, grip):
         e.reset([np.random.default_rng(0)])
     for a in actions:
@@ -115,7 +118,7 @@ def test_ample_grip_reproduces_the_no_slip_trajectory_exactly():
 
 
 def test_sharp_turns_on_low_grip_skid_and_info_reports_it():
-    env = parallel_env(friction_coefficient=0.05, max_position_error=math.inf)
+    env = parallel_env(slip=SlipSpec(0.05), max_position_error=math.inf)
     env.reset(seed=0)
     seen = []
     for _ in range(300):
@@ -216,8 +219,9 @@ def test_default_angles_are_valid_up_to_78_robots_and_64_robots_run():
     [
         ({"randomization": DomainRandomisation}, "randomization must be a DomainRandomisation"),
         ({"disturbances": Disturbance()}, "disturbances must be a tuple"),
-        ({"disturbances": (Disturbance(robots=(4,)),)}, r"disturbances\[0\].robots has index 4"),
-        ({"friction_coefficient": 0.0}, "friction_coefficient must be None"),
+        ({"disturbances": DisturbanceSpec((Disturbance(robots=(4,)),))}, r"disturbances\[0\].robots has index 4"),
+        ({"slip": SlipSpec}, "slip must be a SlipSpec"),
+        ({"friction_coefficient": 0.0}, "friction_coefficient must be None"),  # the deprecated field validates too
         ({"friction_coefficient": float("inf")}, "friction_coefficient"),
     ],
 )

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from sync_formation_env import Engine, make_config
 from sync_formation_env.dynamics import OMEGA, V
+from sync_formation_env.slip import SlipSpec
 from sync_formation_env.velocity import VelocityLoopSpec
 
 
@@ -107,7 +108,7 @@ def test_no_side_slip_under_velocity_commands():
     "extra",
     [
         {},
-        {"friction_coefficient": 0.3},
+        {"slip": SlipSpec(0.3)},
         {"actuators": "lag"},
         {"scenario": "mismatch"},
     ],
