@@ -28,7 +28,7 @@ from .procedural import (
     formation_seeds,
     generate_formation,
 )
-from .randomization import DomainRandomisation
+from .randomisation import DomainRandomisation
 from .scenarios import SCENARIOS, make_config, scenario_names
 from .sensing import SensingSpec
 from .slip import SlipSpec

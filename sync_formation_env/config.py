@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -16,7 +17,7 @@ from .dynamics import INTEGRATORS
 from .formation import FormationSpec
 from .options import option_specs
 from .params import RobotParams
-from .randomization import DomainRandomisation
+from .randomisation import DomainRandomisation
 from .sensing import SensingSpec
 from .slip import SlipSpec, check_friction
 from .velocity import ACTION_INTERFACES, VelocityLoopSpec
@@ -179,7 +180,7 @@ class EnvConfig:
     :param initial_heading: heading of every robot at reset [rad]. Paper: 0.
     :param init_position_noise: std of Gaussian noise added to the initial positions at reset [m] (0: off).
     :param init_heading_noise: std of Gaussian noise added to the initial headings at reset [rad] (0: off).
-    :param randomization: per-robot parameter factors drawn at reset (:class:`DomainRandomisation`; off).
+    :param randomisation: per-robot parameter factors drawn at reset (:class:`DomainRandomisation`; off).
     :param actuators: motor lag and control delay (:class:`ActuatorSpec`; off).
     :param sensing: measurement noise and neighbour-message delay/drops (:class:`SensingSpec`; off).
     :param disturbances: external pushes (:class:`DisturbanceSpec`; none). A bare tuple of
@@ -189,6 +190,9 @@ class EnvConfig:
     :param friction_coefficient: deprecated, use ``slip=SlipSpec(friction_coefficient=μ)``: a ``μ`` given
         here is converted into ``slip`` (with a ``DeprecationWarning``). Always reads
         ``slip.friction_coefficient``.
+
+    ``randomization`` is the deprecated spelling of ``randomisation``: accepted as a keyword (converted,
+    with a ``DeprecationWarning``) and readable as a property.
 
     The robustness options ``actuators``, ``sensing``, ``disturbances`` and ``slip`` are engine plug-ins
     (:mod:`sync_formation_env.options`): the engine finds every field whose value is an
@@ -211,7 +215,7 @@ class EnvConfig:
     initial_heading: float = 0.0
     init_position_noise: float = 0.0
     init_heading_noise: float = 0.0
-    randomization: DomainRandomisation = field(default_factory=DomainRandomisation)
+    randomisation: DomainRandomisation = field(default_factory=DomainRandomisation)
     actuators: ActuatorSpec = field(default_factory=ActuatorSpec)
     sensing: SensingSpec = field(default_factory=SensingSpec)
     disturbances: DisturbanceSpec = field(default_factory=DisturbanceSpec)
@@ -267,7 +271,7 @@ class EnvConfig:
     def _check_robustness(self) -> None:
         self._convert_deprecated_options()
         for name, kind in (
-            ("randomization", DomainRandomisation),
+            ("randomisation", DomainRandomisation),
             ("actuators", ActuatorSpec),
             ("sensing", SensingSpec),
             ("slip", SlipSpec),
@@ -305,6 +309,11 @@ class EnvConfig:
                 f"{self.slip.friction_coefficient!r} disagree; set slip=SlipSpec(friction_coefficient=...) only"
             )
         object.__setattr__(self, "friction_coefficient", self.slip.friction_coefficient)
+
+    @property
+    def randomization(self) -> DomainRandomisation:
+        """Deprecated spelling of :attr:`randomisation` (the same spec)."""
+        return self.randomisation
 
     # --- derived -------------------------------------------------------------------------------
     @property
@@ -347,7 +356,7 @@ class EnvConfig:
         :param kwargs: the keywords to check.
         :param extra: the other keywords the caller accepts; listed with the fields in the message.
         """
-        names = extra + cls.field_names() + ("control_dt",)
+        names = extra + cls.field_names() + ("control_dt",) + tuple(_RENAMED_SETTINGS)
         unknown = [k for k in kwargs if k not in names]
         if unknown:
             hints = []
@@ -376,5 +385,32 @@ class EnvConfig:
             kwargs["slip"] = SlipSpec(friction_coefficient=mu)
         elif "slip" in kwargs and "friction_coefficient" not in kwargs and isinstance(kwargs["slip"], SlipSpec):
             kwargs["friction_coefficient"] = kwargs["slip"].friction_coefficient  # base's copy follows the new slip
+        _rename_settings(kwargs)
         base = base if base is not None else cls()
         return dataclasses.replace(base, **kwargs)
+
+
+#: settings renamed to the British spelling: old keyword -> field
+_RENAMED_SETTINGS = {"randomization": "randomisation"}
+
+
+def _rename_settings(kwargs: dict[str, Any]) -> None:
+    """Replace (in place) each deprecated keyword of ``kwargs`` by its new name, with a ``DeprecationWarning``."""
+    for old, new in _RENAMED_SETTINGS.items():
+        if old in kwargs:
+            if new in kwargs:
+                raise ValueError(f"{old} is the deprecated spelling of {new}: give only {new}")
+            warn_deprecated(f"the setting {old} is deprecated; use {new} (same behaviour)")
+            kwargs[new] = kwargs.pop(old)
+
+
+_dataclass_init = EnvConfig.__init__
+
+
+@functools.wraps(_dataclass_init)
+def _init_with_renamed_settings(self: EnvConfig, *args: Any, **kwargs: Any) -> None:
+    _rename_settings(kwargs)
+    _dataclass_init(self, *args, **kwargs)
+
+
+EnvConfig.__init__ = _init_with_renamed_settings  # type: ignore[method-assign]

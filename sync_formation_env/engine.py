@@ -6,7 +6,7 @@ Every random draw comes from the ``numpy.random.Generator`` of the environment c
 passed to ``reset`` is kept and also feeds the draws made while stepping (measurement noise, message
 drops), so ``B`` batched environments equal ``B`` separate runs bit for bit under every option.
 
-Domain randomisation (:mod:`randomization`) redraws the robots' parameters at reset. The other
+Domain randomisation (:mod:`randomisation`) redraws the robots' parameters at reset. The other
 robustness options (:mod:`actuators`, :mod:`disturbances`, :mod:`slip`, :mod:`sensing`) are plug-ins
 (:mod:`sync_formation_env.options`): the engine loops over the hooks of the enabled ones and names none
 of them; with all of them off it takes the plain path, as fast as without the interface.
@@ -34,7 +34,7 @@ from .options import (
     build_options,
     overridden_hooks,
 )
-from .randomization import RANDOMISED_FIELDS, field_scales, sample_scales
+from .randomisation import RANDOMISED_FIELDS, field_scales, sample_scales
 from .reward import RewardTerms, compute_reward, termination_penalty, worst_reward_where_non_finite
 from .velocity import velocity_loop_torque
 
@@ -201,7 +201,7 @@ class Engine:
         self.step_count[ids] = 0
         for k, i in enumerate(ids):
             self._rngs[i] = rngs[k]
-        if cfg.randomization.enabled:
+        if cfg.randomisation.enabled:
             self._randomize(ids, rngs)
         for hook in self._hooks["reset"]:
             hook(ids)
@@ -220,7 +220,7 @@ class Engine:
         """Draw new parameter factors for environments ``ids`` and rebuild their physical parameters."""
         cfg = self.config
         for k, i in enumerate(ids):
-            for name, f in sample_scales(cfg.randomization, rngs[k], self.n_robots).items():
+            for name, f in sample_scales(cfg.randomisation, rngs[k], self.n_robots).items():
                 self.param_factors[name][i] = f
         scale = field_scales({name: f[ids] for name, f in self.param_factors.items()})
         new = cfg.robot.broadcast(ids.size, self.n_robots, scale)

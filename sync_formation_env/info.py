@@ -17,7 +17,7 @@ import numpy as np
 
 from .dynamics import THETA, V
 from .engine import TERMINATION_REASONS, Engine, StepResult
-from .randomization import RANDOMISED_FIELDS
+from .randomisation import RANDOMISED_FIELDS
 
 __all__ = [
     "INFO_KEYS", "ROBOT_PARAM_NAMES", "PARAM_FACTOR_NAMES", "PER_ENV_KEYS", "TERMINATION_REASONS",

@@ -22,7 +22,7 @@ import numpy as np
 from .config import EnvConfig
 from .disturbances import Disturbance, DisturbanceSpec
 from .formation import CircleCentre, ExponentialApproach, FixedCentre, FormationSpec, Sinusoid, default_phi
-from .randomization import DomainRandomisation
+from .randomisation import DomainRandomisation
 from .sensing import SensingSpec
 from .slip import SlipSpec
 
@@ -62,7 +62,7 @@ def _asymmetric() -> EnvConfig:
 def _mismatch() -> EnvConfig:
     return dataclasses.replace(
         _paper(),
-        randomization=DomainRandomisation(
+        randomisation=DomainRandomisation(
             mass=(0.7, 1.3), inertia=(0.6, 1.4), wheel_radius=(0.95, 1.05), half_axle=(0.95, 1.05)
         ),
         torque_limit=30.0,

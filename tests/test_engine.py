@@ -6,12 +6,12 @@ import pytest
 from sync_formation_env import Engine, make_config
 from sync_formation_env.actuators import ActuatorSpec
 from sync_formation_env.disturbances import Disturbance, DisturbanceSpec
-from sync_formation_env.randomization import DomainRandomisation
+from sync_formation_env.randomisation import DomainRandomisation
 from sync_formation_env.sensing import SensingSpec
 from sync_formation_env.slip import SlipSpec
 
 ALL_OPTIONS = dict(
-    randomization=DomainRandomisation(
+    randomisation=DomainRandomisation(
         mass=(0.7, 1.3), inertia=(0.6, 1.4), wheel_radius=(0.9, 1.1), half_axle=(0.9, 1.1)
     ),
     actuators=ActuatorSpec(motor_time_constant=0.03, control_delay=2),

@@ -19,7 +19,7 @@ from sync_formation_env.disturbances import Disturbance, DisturbanceSpec
 from sync_formation_env.dynamics import V
 from sync_formation_env.observation import OBS_INDEX, OBS_NAMES, OBS_SLICES, obs_slice
 from sync_formation_env.options import EngineOption, PhysicsStep, build_options
-from sync_formation_env.randomization import DomainRandomisation
+from sync_formation_env.randomisation import DomainRandomisation
 from sync_formation_env.sensing import SensingSpec
 from sync_formation_env.slip import SlipSpec
 from sync_formation_env.vector import BatchedEnv
@@ -208,18 +208,45 @@ def test_normalized_action_mode_is_an_alias_of_normalised():
 
 
 def test_old_spellings_of_names_warn_and_are_the_same_objects():
+    import importlib
+
     import sync_formation_env
-    import sync_formation_env.randomization as randomization
+    import sync_formation_env.randomisation as randomisation
 
     with pytest.warns(DeprecationWarning, match="DomainRandomisation"):
         assert sync_formation_env.DomainRandomization is DomainRandomisation
-    with pytest.warns(DeprecationWarning, match="DomainRandomisation"):
-        from sync_formation_env.randomization import DomainRandomization
-    assert DomainRandomization is DomainRandomisation
     with pytest.warns(DeprecationWarning, match="RANDOMISED_FIELDS"):
-        assert randomization.RANDOMIZED_FIELDS is randomization.RANDOMISED_FIELDS
+        assert randomisation.RANDOMIZED_FIELDS is randomisation.RANDOMISED_FIELDS
+    with pytest.warns(DeprecationWarning, match="module sync_formation_env.randomization is deprecated"):
+        old_module = importlib.reload(importlib.import_module("sync_formation_env.randomization"))
+    with pytest.warns(DeprecationWarning, match="randomisation.DomainRandomisation"):
+        assert old_module.DomainRandomization is DomainRandomisation
+    with pytest.warns(DeprecationWarning, match="randomisation.sample_scales"):
+        assert old_module.sample_scales is randomisation.sample_scales
     with pytest.raises(AttributeError, match="no attribute 'Nope'"):
-        randomization.Nope  # noqa: B018
+        randomisation.Nope  # noqa: B018
+    with pytest.raises(AttributeError, match="no attribute 'Nope'"):
+        old_module.Nope  # noqa: B018
+
+
+def test_the_randomization_setting_is_an_alias_of_randomisation():
+    spec = DomainRandomisation(mass=(0.8, 1.2))
+    new = make_config("paper", randomisation=spec)
+    with pytest.warns(DeprecationWarning, match="use randomisation"):
+        old = make_config("paper", randomization=spec)
+    with pytest.warns(DeprecationWarning, match="use randomisation"):
+        direct = EnvConfig(randomization=spec)
+    assert old == new and direct.randomisation == spec and old.randomization is old.randomisation
+    with pytest.raises(ValueError, match="give only randomisation"):
+        EnvConfig(randomization=spec, randomisation=spec)
+    with pytest.raises(ValueError, match="give only randomisation"):
+        make_config("paper", randomization=spec, randomisation=spec)
+    _same_run(old, new)
+    e_old, e_new = Engine(old, 2), Engine(new, 2)
+    for e in (e_old, e_new):
+        e.reset([np.random.default_rng(3), np.random.default_rng(4)])
+    np.testing.assert_array_equal(e_old.param_factors["mass"], e_new.param_factors["mass"])
+    assert np.ptp(e_new.param_factors["mass"]) > 0
 
 
 def test_the_batched_env_reports_the_lateral_channel_like_the_parallel_env():

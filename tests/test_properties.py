@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from sync_formation_env import Engine, make_config, scenario_names
 from sync_formation_env.actuators import ActuatorSpec
 from sync_formation_env.disturbances import DISTURBANCE_KINDS, Disturbance, DisturbanceSpec
-from sync_formation_env.randomization import DomainRandomisation
+from sync_formation_env.randomisation import DomainRandomisation
 from sync_formation_env.sensing import SensingSpec
 from sync_formation_env.slip import SlipSpec
 
@@ -39,7 +39,7 @@ def configs(draw, slip=None):
         max_position_error=math.inf,
     )
     if draw(st.booleans()):
-        kw["randomization"] = DomainRandomisation(
+        kw["randomisation"] = DomainRandomisation(
             mass=draw(_range(0.3, 3.0)),
             inertia=draw(_range(0.3, 3.0)),
             wheel_radius=draw(_range(0.5, 2.0)),

@@ -11,7 +11,7 @@ from sync_formation_env.disturbances import Disturbance, DisturbanceSpec
 from sync_formation_env.formation import default_phi
 from sync_formation_env.info import PARAM_FACTOR_NAMES, ROBOT_PARAM_NAMES
 from sync_formation_env.observation import OBS_INDEX
-from sync_formation_env.randomization import DomainRandomisation
+from sync_formation_env.randomisation import DomainRandomisation
 from sync_formation_env.sensing import SensingSpec
 from sync_formation_env.slip import GRAVITY, SlipSpec
 
@@ -183,7 +183,7 @@ def test_measurement_noise_has_the_configured_spread_and_keeps_the_heading_consi
 
 def test_randomised_parameters_are_drawn_per_robot_reported_and_reproducible():
     rnd = DomainRandomisation(mass=(0.7, 1.3), inertia=(0.6, 1.4), wheel_radius=(0.95, 1.05), half_axle=(0.9, 1.1))
-    env = parallel_env(randomization=rnd)
+    env = parallel_env(randomisation=rnd)
     _, infos = env.reset(seed=7)
     nominal = env.config.robot
     for info in infos.values():
@@ -217,7 +217,7 @@ def test_default_angles_are_valid_up_to_78_robots_and_64_robots_run():
 @pytest.mark.parametrize(
     "kwargs,match",
     [
-        ({"randomization": DomainRandomisation}, "randomization must be a DomainRandomisation"),
+        ({"randomisation": DomainRandomisation}, "randomisation must be a DomainRandomisation"),
         ({"disturbances": Disturbance()}, "disturbances must be a tuple"),
         ({"disturbances": DisturbanceSpec((Disturbance(robots=(4,)),))}, r"disturbances\[0\].robots has index 4"),
         ({"slip": SlipSpec}, "slip must be a SlipSpec"),
@@ -233,8 +233,8 @@ def test_invalid_robustness_settings_raise(kwargs, match):
 @pytest.mark.parametrize(
     "make,match",
     [
-        (lambda: DomainRandomisation(mass=(1.2, 0.8)), r"randomization.mass must satisfy 0.1 <= low <= high <= 10.0"),
-        (lambda: DomainRandomisation(inertia=(0.0, 1.0)), "randomization.inertia"),
+        (lambda: DomainRandomisation(mass=(1.2, 0.8)), r"randomisation.mass must satisfy 0.1 <= low <= high <= 10.0"),
+        (lambda: DomainRandomisation(inertia=(0.0, 1.0)), "randomisation.inertia"),
         (lambda: DomainRandomisation(half_axle=3.0), "must be a pair"),
         (lambda: ActuatorSpec(motor_time_constant=-0.1), "actuators.motor_time_constant must be a finite number >= 0"),
         (lambda: ActuatorSpec(control_delay=1.5), r"actuators.control_delay must be an integer in \[0, 1000\]"),

@@ -41,7 +41,9 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
         load_policy(str(run / "model.zip"), make_task("paper-torque-5ms-v0").config)
 
 
-@pytest.mark.parametrize("name", ["ippo_paper_vel", "residual_mismatch_5ms", "residual_noisy_5ms", "residual_slippery_5ms"])
+@pytest.mark.parametrize(
+    "name", ["ippo_paper_vel", "residual_mismatch_5ms", "residual_noisy_5ms", "residual_slippery_5ms"]
+)
 def test_a_shipped_leaderboard_model_reproduces_its_recorded_validation_error(name):
     """``models/<name>`` is a leaderboard row's seed-0 checkpoint chosen on validation; loaded by path it must
     give the validation RMS position error recorded when it was chosen."""
