@@ -25,35 +25,15 @@ from .velocity import ACTION_INTERFACES, VelocityLoopSpec
 __all__ = ["EnvConfig", "RewardWeights", "ACTION_MODES", "NORMALISED", "REWARD_KINDS", "is_normalised"]
 
 
-class _Normalised(str):
-    """The action mode ``"normalised"``; during the deprecation of the American spelling it also compares
-    equal to ``"normalized"``, so code that tests ``action_mode == "normalized"`` keeps working.
-
-    It hashes (and pickles, and prints) as the plain string ``"normalised"``.
-    """
-
-    _ALIAS = "normalized"
-
-    def __eq__(self, other: object) -> bool:
-        return str.__eq__(self, other) or (isinstance(other, str) and str.__eq__(other, self._ALIAS))
-
-    def __ne__(self, other: object) -> bool:
-        return not self.__eq__(other)
-
-    __hash__ = str.__hash__
-
-    def __reduce__(self) -> tuple:
-        return (str, (str(self),))
-
-    def __repr__(self) -> str:
-        return repr(str(self))
-
-
 #: ``action_mode="normalised"``: actions in [−1, 1], scaled to the physical limits
-NORMALISED: str = _Normalised("normalised")
+NORMALISED = "normalised"
 ACTION_MODES = (NORMALISED, "physical")
 #: deprecated spellings of action modes -> the canonical one
 _ACTION_MODE_ALIASES = {"normalized": NORMALISED}
+#: what ``EnvConfig.action_mode`` holds for the normalised mode during the deprecation period: the old
+#: spelling, because code outside this package (and files it wrote) compares with it; compare through
+#: :func:`is_normalised`, which accepts both
+_STORED_NORMALISED = "normalized"
 
 
 def is_normalised(action_mode: str) -> bool:
@@ -61,21 +41,15 @@ def is_normalised(action_mode: str) -> bool:
 
     :param action_mode: an ``EnvConfig.action_mode`` value.
     """
-    return action_mode == NORMALISED
+    return action_mode == NORMALISED or action_mode == _STORED_NORMALISED
 
 
-def _canonical_action_mode(value: object) -> object:
-    """``value`` with a deprecated spelling replaced by the canonical one (and a ``DeprecationWarning``)."""
-    if isinstance(value, _Normalised):
-        return value
-    if isinstance(value, str) and str.__eq__(value, "normalised"):
-        return NORMALISED
+def _warn_if_old_action_mode(value: object) -> None:
+    """A ``DeprecationWarning`` when the caller spelled the action mode the old way."""
     if isinstance(value, str) and value in _ACTION_MODE_ALIASES:
         warn_deprecated(
             f'action_mode="{value}" is deprecated; use action_mode="{_ACTION_MODE_ALIASES[value]}" (same behaviour)'
         )
-        return _ACTION_MODE_ALIASES[value]
-    return value
 
 
 REWARD_KINDS = ("quadratic", "bounded")
@@ -174,7 +148,9 @@ class EnvConfig:
     :param action_mode: ``"normalised"`` — actions in [−1, 1] are multiplied by ``τ_max`` (torque
         interface) or by ``(v_max, ω_max)`` (velocity interface) — or ``"physical"`` — actions are wheel
         torques in N·m, in [−τ_max, τ_max], or ``(v [m/s], ω [rad/s])`` within ``(±v_max, ±ω_max)``. The American
-        spelling ``"normalized"`` is a deprecated alias (same behaviour, a ``DeprecationWarning``).
+        spelling ``"normalized"`` is a deprecated alias (same behaviour; ``from_kwargs`` and the
+        environments warn). During the deprecation period the attribute holds ``"normalized"`` for this
+        mode, which code outside the package still compares with: test it with :func:`is_normalised`.
     :param reward: reward weights (:class:`RewardWeights`).
     :param max_position_error: terminate when any robot's ‖e_i‖ exceeds this [m] (> 0, ``inf`` disables).
     :param initial_heading: heading of every robot at reset [rad]. Paper: 0.
@@ -251,8 +227,9 @@ class EnvConfig:
         self._check_robustness()
 
     def _check_interface(self) -> None:
-        object.__setattr__(self, "action_mode", _canonical_action_mode(self.action_mode))
-        if self.action_mode not in ACTION_MODES:
+        if isinstance(self.action_mode, str) and is_normalised(self.action_mode):
+            object.__setattr__(self, "action_mode", _STORED_NORMALISED)
+        elif self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         tl = self.torque_limit
         check_positive_or_inf("torque_limit", tl, "N·m")
@@ -386,6 +363,7 @@ class EnvConfig:
         elif "slip" in kwargs and "friction_coefficient" not in kwargs and isinstance(kwargs["slip"], SlipSpec):
             kwargs["friction_coefficient"] = kwargs["slip"].friction_coefficient  # base's copy follows the new slip
         _rename_settings(kwargs)
+        _warn_if_old_action_mode(kwargs.get("action_mode"))
         base = base if base is not None else cls()
         return dataclasses.replace(base, **kwargs)
 
