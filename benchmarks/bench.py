@@ -412,10 +412,11 @@ def compare(reference: Path, s: BenchSettings, rounds: int) -> dict[str, Any]:
 
 
 def format_comparison(result: dict[str, Any]) -> str:
-    """The comparison as a Markdown table: the ranges over the rounds and the ratio this / reference."""
+    """The comparison as a Markdown table: the ranges over the rounds, the ratio this / reference of each round
+    (range and median) and the ratio of the best rates (other load only ever slows a window down)."""
     lines = [
-        "| metric | B | reference [per s] | this [per s] | this / reference: range (median) |",
-        "|---|---|---|---|---|",
+        "| metric | B | reference [per s] | this [per s] | this / reference: range (median) | best / best |",
+        "|---|---|---|---|---|---|",
     ]
     for m in CORE_METRICS:
         for B, ratio in result["ratios"][m].items():
@@ -423,7 +424,7 @@ def format_comparison(result: dict[str, Any]) -> str:
             new = [run[m][B] for run in result["this"]]
             lines.append(
                 f"| {m} | {B} | {_fmt(min(ref))} – {_fmt(max(ref))} | {_fmt(min(new))} – {_fmt(max(new))} | "
-                f"{min(ratio):.2f} – {max(ratio):.2f} ({float(np.median(ratio)):.2f}) |"
+                f"{min(ratio):.2f} – {max(ratio):.2f} ({float(np.median(ratio)):.2f}) | {max(new) / max(ref):.2f} |"
             )
     return "\n".join(lines)
 
