@@ -43,7 +43,13 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
 
 @pytest.mark.parametrize(
     "name",
-    ["ippo_paper_vel", "residual_mismatch_5ms", "residual_noisy_5ms", "residual_slippery_5ms", "residual_annealed_noisy_5ms"],
+    [
+        "ippo_paper_vel",
+        "residual_mismatch_5ms",
+        "residual_noisy_5ms",
+        "residual_slippery_5ms",
+        "residual_annealed_noisy_5ms",
+    ],
 )
 def test_a_shipped_leaderboard_model_reproduces_its_recorded_validation_error(name):
     """``models/<name>`` is a leaderboard row's seed-0 checkpoint chosen on validation; loaded by path it must
