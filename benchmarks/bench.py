@@ -13,11 +13,7 @@ What it measures (the ``paper`` scenario: N = 4 robots, RK4, dt = 5 ms, no frame
   LiDAR, with every agent's dynamics replaced by VMAS's ``DiffDrive``, RK4) at the same ``B``;
 * peak memory of the engine at each ``B`` (``tracemalloc``: numpy's allocations, in MiB).
 
-``--compare-with ROOT`` instead compares two versions of the environment package on this machine in one
-sitting: the core rates (engine, :class:`~sync_formation_env.vector.BatchedEnv` with staggered
-auto-resets, PettingZoo) are measured in subprocesses that import ``sync_formation_env`` from ``ROOT``
-(the reference, e.g. a checkout of the main branch) and from this checkout, alternating for
-``--rounds`` rounds, and the ranges and the ratios this/reference are printed.
+Two versions of the environment package are compared in one sitting by :mod:`benchmarks.bench_compare`.
 
 Each number is the best of ``--repeats`` timed windows of ``--seconds`` each (the best, because other
 processes on a shared machine only ever slow a run down). The PettingZoo and MPE2 windows alternate,
@@ -34,8 +30,6 @@ import importlib
 import json
 import os
 import platform
-import subprocess
-import sys
 import time
 import tracemalloc
 from collections.abc import Callable
@@ -362,7 +356,6 @@ def format_table(res: Results) -> str:
     return "\n".join(lines)
 
 
-# --- two versions compared ------------------------------------------------------------------------
 #: the core rates of one version, in the order a comparison reports them
 CORE_METRICS = ("engine", "batched_autoreset", "pettingzoo")
 
@@ -379,56 +372,6 @@ def core_rates(s: BenchSettings) -> dict[str, Any]:
     return out
 
 
-def _core_in_subprocess(root: Path, s: BenchSettings) -> dict[str, Any]:
-    """:func:`core_rates` measured in a fresh interpreter that imports the package from ``root``."""
-    args = [sys.executable, str(Path(__file__).resolve()), "--core-json", "--sizes", *map(str, s.sizes),
-            "--seconds", str(s.seconds), "--repeats", str(s.repeats), "--seed", str(s.seed)]  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": str(root)}
-    done = subprocess.run(args, env=env, capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        raise RuntimeError(f"the measurement with PYTHONPATH={root} failed:\n{done.stderr[-2000:]}")
-    data = json.loads(done.stdout.strip().splitlines()[-1])
-    if Path(data["package"]) != (root / "sync_formation_env").resolve():
-        raise RuntimeError(f"PYTHONPATH={root} imported sync_formation_env from {data['package']}")
-    return {k: ({int(b): r for b, r in v.items()} if isinstance(v, dict) else v) for k, v in data.items()}
-
-
-def compare(reference: Path, s: BenchSettings, rounds: int) -> dict[str, Any]:
-    """Alternate :func:`core_rates` of the package under ``reference`` and of this checkout, ``rounds`` times.
-
-    :returns: ``{"reference": [...], "this": [...], "ratios": {metric: {B: [this / reference per round]}}}``.
-    """
-    here = Path(__file__).resolve().parents[1]
-    runs: dict[str, list[dict[str, Any]]] = {"reference": [], "this": []}
-    for r in range(rounds):
-        order = (("reference", reference), ("this", here)) if r % 2 == 0 else (("this", here), ("reference", reference))
-        for name, root in order:
-            runs[name].append(_core_in_subprocess(root, s))
-    ratios = {
-        m: {B: [t[m][B] / o[m][B] for t, o in zip(runs["this"], runs["reference"], strict=True)] for B in runs["this"][0][m]}
-        for m in CORE_METRICS
-    }  # fmt: skip
-    return {**runs, "ratios": ratios}
-
-
-def format_comparison(result: dict[str, Any]) -> str:
-    """The comparison as a Markdown table: the ranges over the rounds, the ratio this / reference of each round
-    (range and median) and the ratio of the best rates (other load only ever slows a window down)."""
-    lines = [
-        "| metric | B | reference [per s] | this [per s] | this / reference: range (median) | best / best |",
-        "|---|---|---|---|---|---|",
-    ]
-    for m in CORE_METRICS:
-        for B, ratio in result["ratios"][m].items():
-            ref = [run[m][B] for run in result["reference"]]
-            new = [run[m][B] for run in result["this"]]
-            lines.append(
-                f"| {m} | {B} | {_fmt(min(ref))} – {_fmt(max(ref))} | {_fmt(min(new))} – {_fmt(max(new))} | "
-                f"{min(ratio):.2f} – {max(ratio):.2f} ({float(np.median(ratio)):.2f}) | {max(new) / max(ref):.2f} |"
-            )
-    return "\n".join(lines)
-
-
 def main(argv: list[str] | None = None) -> Results:
     """Command line: ``python -m benchmarks.bench [--sizes 1 64 1024 8192] [--seconds 1] ...``."""
     p = argparse.ArgumentParser(prog="python -m benchmarks.bench", description=__doc__.split("\n")[0],
@@ -440,32 +383,11 @@ def main(argv: list[str] | None = None) -> Results:
     p.add_argument("--json", default=d.json_path, help="output JSON path ('' to skip)")
     p.add_argument("--no-references", action="store_true", help="skip MPE2 and VMAS")
     p.add_argument("--seed", type=int, default=d.seed, help="seed of the random actions")
-    p.add_argument(
-        "--compare-with",
-        default="",
-        metavar="ROOT",
-        help="compare the core rates with the sync_formation_env under ROOT (alternating subprocesses)",
-    )
-    p.add_argument("--rounds", type=int, default=4, help="with --compare-with: alternations of the two versions")
-    p.add_argument("--core-json", action="store_true", help=argparse.SUPPRESS)  # one side of a comparison
+    p.add_argument("--core-json", action="store_true", help=argparse.SUPPRESS)  # one side of bench_compare
     a = p.parse_args(argv)
-    if a.rounds < 1:
-        p.error(f"--rounds must be >= 1, got {a.rounds}")
     s = BenchSettings(tuple(a.sizes), a.seconds, a.repeats, a.json, not a.no_references, a.seed)
     if a.core_json:
         print(json.dumps(core_rates(s)))
-        return Results(settings=asdict(s), machine=_machine())
-    if a.compare_with:
-        root = Path(a.compare_with).resolve()
-        if not (root / "sync_formation_env" / "__init__.py").is_file():
-            p.error(f"--compare-with {a.compare_with}: no sync_formation_env package there")
-        result = compare(root, s, a.rounds)
-        print(f"reference: {root}; this: {Path(__file__).resolve().parents[1]}; machine: {_machine()}")
-        print(format_comparison(result))
-        if s.json_path:
-            with open(s.json_path, "w") as f:
-                json.dump(result, f, indent=2)
-            print(f"wrote {s.json_path}")
         return Results(settings=asdict(s), machine=_machine())
     res = run_benchmark(s)
     print(format_table(res))

@@ -31,12 +31,15 @@ def test_bench_settings_validation():
 
 def test_bench_compare_alternates_two_package_roots(capsys):
     root = Path(bench.__file__).resolve().parents[1]  # this checkout against itself: ratios near 1
-    bench.main(["--compare-with", str(root), "--sizes", "1", "--seconds", "0.01", "--repeats", "1",
-                "--rounds", "2", "--json", ""])  # fmt: skip
+    from benchmarks import bench_compare
+
+    bench_compare.main([str(root), "--sizes", "1", "--seconds", "0.01", "--repeats", "1", "--rounds", "2"])
     out = capsys.readouterr().out
     assert "| batched_autoreset | 1 |" in out and "| engine | 1 |" in out and "| pettingzoo | 1 |" in out
 
 
 def test_bench_compare_needs_a_package_root(tmp_path):
     with pytest.raises(SystemExit):
-        bench.main(["--compare-with", str(tmp_path), "--sizes", "1"])
+        from benchmarks import bench_compare
+
+        bench_compare.main([str(tmp_path), "--sizes", "1"])

@@ -4,7 +4,8 @@ Every module of these packages is parsed (``ast``), so an import inside a functi
 as much as one at the top; so does ``importlib.import_module`` with a literal name. A module may import
 its own package and the ones below it, never one above; there is no cycle between packages, and none
 between modules either (a lazy cycle such as ``package/__init__`` ↔ one of its modules hides an order
-dependence). The deprecated forwarding modules (``baselines._forwarders.MODULES``) and the module that
+dependence). Imports under ``if TYPE_CHECKING:`` are left out: they are never executed, only read by type
+checkers (an option's spec names ``EnvConfig`` in its annotations, the config holds the spec). The deprecated forwarding modules (``baselines._forwarders.MODULES``) and the module that
 implements them are exempt by name: their job is to point at the new homes. No module of the packages
 above the environment is longer than :data:`MAX_LINES`.
 """
@@ -45,12 +46,29 @@ def _resolve(name: str, attr: str | None) -> str:
     return name
 
 
+def _is_type_checking(test: ast.expr) -> bool:
+    """``TYPE_CHECKING`` or ``typing.TYPE_CHECKING``."""
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
 def imports_of(module: str) -> set[str]:
     """Every module (of any package) that ``module`` imports, anywhere in its file."""
     path = MODULE_FILES[module]
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     found: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    typing_only = {
+        id(n)
+        for block in ast.walk(tree)
+        if isinstance(block, ast.If) and _is_type_checking(block.test)
+        for stmt in block.body
+        for n in ast.walk(stmt)
+    }
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
         if isinstance(node, ast.Import):
             found |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom):
@@ -115,6 +133,11 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
 def test_every_package_is_parsed():
     assert {m.split(".")[0] for m in MODULE_FILES} == set(LAYERS)
     assert "evaluation.registry" in MODULE_FILES and "training.model_policy" in MODULE_FILES
+
+
+def test_typing_only_imports_are_not_edges_but_runtime_ones_are():
+    assert "sync_formation_env.config" not in EDGES["sync_formation_env.actuators"]  # under TYPE_CHECKING only
+    assert "sync_formation_env.actuators" in EDGES["sync_formation_env.config"]  # the config holds the spec
 
 
 def test_the_parser_sees_lazy_and_relative_imports():
