@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sync_formation_env._validate import check_positive
-from sync_formation_env.config import EnvConfig
+from sync_formation_env.config import EnvConfig, is_normalised
 from sync_formation_env.observation import OBS_INDEX
 
 from .policy import check_obs, reset_ids
@@ -72,7 +72,7 @@ class VelocityTrackingPolicy:
         self.gains = gains or VelocityLawGains()
         v_max, w_max = config.velocity_loop.limits(config.robot)
         self.limits = np.array([v_max, w_max])
-        self.normalised = config.action_mode == "normalized"
+        self.normalised = is_normalised(config.action_mode)
 
     def reset(self, batch_size: int, env_ids: np.ndarray | None = None) -> None:
         reset_ids(batch_size, env_ids)  # stateless: only validates

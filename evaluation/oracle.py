@@ -30,7 +30,7 @@ import numpy as np
 
 from baselines import make_policy
 from sync_formation_env._cli import DefaultsHelpFormatter
-from sync_formation_env.config import EnvConfig
+from sync_formation_env.config import EnvConfig, is_normalised
 from sync_formation_env.engine import Engine
 from sync_formation_env.tasks import make_task
 
@@ -74,7 +74,7 @@ def oracle_episode(
     """
     from scipy.optimize import minimize
 
-    if cfg.action_interface != "torque" or cfg.action_mode != "normalized" or cfg.frame_skip != 1:
+    if cfg.action_interface != "torque" or not is_normalised(cfg.action_mode) or cfg.frame_skip != 1:
         raise ValueError("the oracle needs normalised torque actions at the physics step (a task's reference_config)")
     per = round(piece_s / cfg.dt)
     if per < 1 or not math.isclose(per * cfg.dt, piece_s, rel_tol=1e-9):

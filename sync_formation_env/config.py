@@ -30,10 +30,9 @@ NORMALISED = "normalised"
 ACTION_MODES = (NORMALISED, "physical")
 #: deprecated spellings of action modes -> the canonical one
 _ACTION_MODE_ALIASES = {"normalized": NORMALISED}
-#: what ``EnvConfig.action_mode`` holds for the normalised mode during the deprecation period: the old
-#: spelling, because code outside this package (and files it wrote) compares with it; compare through
-#: :func:`is_normalised`, which accepts both
-_STORED_NORMALISED = "normalized"
+#: what ``EnvConfig.action_mode`` holds for the normalised mode, whichever spelling it was given; files written
+#: before the spelling changed hold the old one, so compare through :func:`is_normalised`, which accepts both
+_STORED_NORMALISED = NORMALISED
 
 
 def is_normalised(action_mode: str) -> bool:
@@ -41,7 +40,7 @@ def is_normalised(action_mode: str) -> bool:
 
     :param action_mode: an ``EnvConfig.action_mode`` value.
     """
-    return action_mode == NORMALISED or action_mode == _STORED_NORMALISED
+    return action_mode == NORMALISED or action_mode in _ACTION_MODE_ALIASES
 
 
 def _warn_if_old_action_mode(value: object) -> None:
@@ -149,8 +148,8 @@ class EnvConfig:
         interface) or by ``(v_max, ω_max)`` (velocity interface) — or ``"physical"`` — actions are wheel
         torques in N·m, in [−τ_max, τ_max], or ``(v [m/s], ω [rad/s])`` within ``(±v_max, ±ω_max)``. The American
         spelling ``"normalized"`` is a deprecated alias (same behaviour; ``from_kwargs`` and the
-        environments warn). During the deprecation period the attribute holds ``"normalized"`` for this
-        mode, which code outside the package still compares with: test it with :func:`is_normalised`.
+        environments warn); a config given it holds ``"normalised"``, and :func:`is_normalised` accepts
+        both spellings (files written before the change hold the old one).
     :param reward: reward weights (:class:`RewardWeights`).
     :param max_position_error: terminate when any robot's ‖e_i‖ exceeds this [m] (> 0, ``inf`` disables).
     :param initial_heading: heading of every robot at reset [rad]. Paper: 0.

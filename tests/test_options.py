@@ -196,7 +196,7 @@ def test_normalized_action_mode_is_an_alias_of_normalised():
     assert old == new == make_config("paper")
     assert EnvConfig(action_mode="normalized") == EnvConfig(action_mode=NORMALISED) == EnvConfig()
     assert is_normalised(new.action_mode) and is_normalised("normalized") and not is_normalised("physical")
-    assert new.action_mode == "normalized"  # the stored spelling that code outside the package compares with
+    assert new.action_mode == old.action_mode == "normalised"  # either spelling is stored the new way
     assert type(new.action_mode) is str  # pickles as a plain string (files written now load everywhere)
     np.testing.assert_array_equal(Engine(old, 1).action_scale, Engine(new, 1).action_scale)
     _same_run(old, new)

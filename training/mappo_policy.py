@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from baselines.policy import check_obs, reset_ids
-from sync_formation_env.config import EnvConfig
+from sync_formation_env.config import NORMALISED, EnvConfig, is_normalised
 from sync_formation_env.observation import OBS_DIM
 
 __all__ = [
@@ -152,8 +152,11 @@ class MappoPolicy:
             raise ValueError("not a MAPPO policy file of this version (expected format 'sync_formation_mappo' v1)")
         want = {"n_robots": config.n_robots, "action_interface": config.action_interface,
                 "action_mode": config.action_mode}  # fmt: skip
+        saved = dict(payload)
+        if is_normalised(saved["action_mode"]):  # files written before the spelling changed say "normalized"
+            saved["action_mode"] = NORMALISED
         for k, v in want.items():
-            if payload[k] != v:
+            if saved[k] != v:
                 raise ValueError(f"the MAPPO policy was trained with {k}={payload[k]!r}, the environment has {v!r}")
         self.n_robots = config.n_robots
         arch = payload["arch"]

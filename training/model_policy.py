@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from baselines import make_policy
-from sync_formation_env.config import EnvConfig
+from sync_formation_env.config import EnvConfig, is_normalised
 from sync_formation_env.scenarios import make_config
 
 from .config import TrainConfig
@@ -44,7 +44,7 @@ class ModelPolicy:
     :param alpha: residual scale.
     :param observe_base_action: whether the model observes ``a_base``.
     :param train_torque_limit: the torque [N·m] that one training action unit stands for.
-    :param env_action_mode: the evaluation environment's ``action_mode`` (``"normalized"`` or ``"physical"``).
+    :param env_action_mode: the evaluation environment's ``action_mode`` (``"normalised"`` or ``"physical"``; the old spelling ``"normalized"`` too).
     :param env_torque_limit: the evaluation environment's torque limit [N·m] (may be ``inf`` in physical mode).
     :param hold: residual models: a new residual every ``hold`` steps, held in between (as in training).
     :param interface: the action interface the model was trained on and acts in (``"torque"`` or
@@ -79,9 +79,11 @@ class ModelPolicy:
             raise ValueError(f"interface must be 'torque' or 'velocity', got {interface!r}")
         if not (math.isfinite(train_torque_limit) and train_torque_limit > 0):
             raise ValueError(f"train_torque_limit must be finite and > 0 N·m, got {train_torque_limit!r}")
-        if env_action_mode not in ("normalized", "physical"):
-            raise ValueError(f"env_action_mode must be 'normalized' or 'physical', got {env_action_mode!r}")
-        if env_action_mode == "normalized" and not (math.isfinite(env_torque_limit) and env_torque_limit > 0):
+        if not isinstance(env_action_mode, str) or not (
+            is_normalised(env_action_mode) or env_action_mode == "physical"
+        ):
+            raise ValueError(f"env_action_mode must be 'normalised' or 'physical', got {env_action_mode!r}")
+        if is_normalised(env_action_mode) and not (math.isfinite(env_torque_limit) and env_torque_limit > 0):
             raise ValueError(f"a normalised environment needs a finite torque limit > 0, got {env_torque_limit!r}")
         self.holder = ResidualHold(hold)
         self.hold = self.holder.hold
@@ -104,7 +106,7 @@ class ModelPolicy:
 
     def _init_velocity(self, env_action_mode: str, train: Any, env: Any) -> None:
         """Unit conversion of a velocity-command model: one training unit is ``(v_max, ω_max)`` of training."""
-        if train is None or (env_action_mode == "normalized" and env is None):
+        if train is None or (is_normalised(env_action_mode) and env is None):
             raise ValueError("a velocity-interface model needs the training and environment velocity limits")
         t = np.asarray(train, dtype=float)
         if env_action_mode == "physical":
@@ -190,7 +192,7 @@ def load_model_policy(path: str | Path, env_config: EnvConfig) -> ModelPolicy:
             f"{path} was trained with {train_cfg.action_interface} actions; the environment takes "
             f"{env_config.action_interface} actions (evaluate it on its own task)"
         )
-    if train_cfg.action_mode != "normalized" or not math.isfinite(train_cfg.torque_limit):
+    if not is_normalised(train_cfg.action_mode) or not math.isfinite(train_cfg.torque_limit):
         raise ValueError(
             f"{path} was trained on {cfg.task or cfg.scenario!r} in {train_cfg.action_mode!r} action mode with torque limit "
             f"{train_cfg.torque_limit}; only models trained with normalised actions and a finite limit can be loaded"
@@ -199,7 +201,7 @@ def load_model_policy(path: str | Path, env_config: EnvConfig) -> ModelPolicy:
     if cfg.mode == "residual":
         # the controller acts in the model's training units: normalised by the training torque limit
         base = make_policy(
-            cfg.base_policy, make_config(env_config, action_mode="normalized", torque_limit=train_cfg.torque_limit)
+            cfg.base_policy, make_config(env_config, action_mode="normalised", torque_limit=train_cfg.torque_limit)
         )
     return ModelPolicy(
         predict,
