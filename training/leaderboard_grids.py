@@ -169,10 +169,10 @@ def _grid_full() -> list[Cell]:
 
 def _grid_measured() -> list[Cell]:
     """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in one sitting:
-    IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps; residual PPO with an annealed learning rate at
-    10 M robot-steps on ``noisy`` (5 seeds), ``mismatch`` (seeds 0-2) and ``slippery`` (seeds 0, 1, 2, 3); the
-    constant-rate residual learner it replaced at 5 (``noisy``), 4 (``mismatch``) and 2 (``slippery``) seeds ×
-    10 M; IPPO on the procedural task at 2 seeds × 1.5 M."""
+    IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps; residual PPO with an annealed learning rate on
+    ``noisy``, ``mismatch`` and ``slippery`` at 5 seeds × 10 M; the constant-rate residual learner it replaced at
+    5 (``noisy``), 4 (``mismatch``) and 2 (``slippery``) seeds × 10 M; IPPO on the procedural task at 2 seeds
+    × 1.5 M."""
     cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 3_000_000, 900.0)]
     cells += [Cell("noisy-torque-5ms-v0", "residual", tuple(range(5)), 10_000_000, 900.0)]
     # seeds 2-3 of mismatch were added in a later sitting on a busier machine: their wall-clock cap is a guard
@@ -180,15 +180,15 @@ def _grid_measured() -> list[Cell]:
     cells += [Cell("mismatch-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
     cells += [Cell("mismatch-torque-5ms-v0", "residual", (2, 3), 10_000_000, 2400.0)]
     cells += [Cell("slippery-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
-    # noisy first (the task nearest the goal, 5 seeds), then mismatch and slippery seed by seed (Tune starts
-    # trials in order); the sitting ended with the seeds listed here trained (slippery's seed 3 started first)
+    # noisy first (the task nearest the goal), then mismatch and slippery seed by seed (Tune starts trials in order)
     cells += [Cell("noisy-torque-5ms-v0", "residual_annealed", (0, 1, 2, 3, 4), 10_000_000, 2400.0)]
     cells += [Cell("slippery-torque-5ms-v0", "residual_annealed", (3,), 10_000_000, 2400.0)]
     cells += [
         Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0)
-        for k in range(3)
+        for k in (0, 1, 2, 4)
         for s in ("mismatch", "slippery")
     ]
+    cells += [Cell("mismatch-torque-5ms-v0", "residual_annealed", (3,), 10_000_000, 2400.0)]
     cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 1_500_000, 900.0)]
     return cells
 
