@@ -91,8 +91,8 @@ def _plugins() -> dict[str, str]:
 
 
 def model_suffixes() -> tuple[str, ...]:
-    """The model-file suffixes that have a loader (registered or a plug-in), e.g. ``(".zip", ".mappo")``."""
-    return tuple(dict.fromkeys([*POLICY_LOADERS, *_plugins()]))
+    """The model-file suffixes that have a loader (registered or a plug-in), sorted, e.g. ``(".mappo", ".zip")``."""
+    return tuple(sorted({*POLICY_LOADERS, *_plugins()}))
 
 
 def policy_loader(suffix: str) -> PolicyLoader:

@@ -47,8 +47,23 @@ def test_an_entry_point_of_another_distribution_adds_a_suffix(monkeypatch, tmp_p
     assert type(registry.load_policy(str(model), cfg)).__name__ == "ZeroPolicy"
 
 
-def test_a_loader_whose_module_is_missing_names_the_extra(monkeypatch, tmp_path):
-    monkeypatch.setitem(registry.DEFAULT_LOADERS, "zip", "no_such_training_module:load_model_policy")
+@pytest.mark.parametrize("source", ["entry point", "fallback table"])
+def test_a_loader_whose_module_is_missing_names_the_extra(monkeypatch, tmp_path, source):
+    """Installed (the distribution's entry points) or from a checkout (the fallback table), a loader whose
+    module cannot be imported gives one error naming the extra to install."""
+    missing = "no_such_training_module:load_model_policy"
+    real = metadata.entry_points
+    if source == "entry point":
+        ep = metadata.EntryPoint(name="zip", value=missing, group=registry.ENTRY_POINT_GROUP)
+        eps = [ep]
+    else:
+        monkeypatch.setitem(registry.DEFAULT_LOADERS, "zip", missing)
+        eps = []  # no entry point found: the fallback table is used
+    monkeypatch.setattr(
+        registry.metadata,
+        "entry_points",
+        lambda **kw: eps if kw.get("group") == registry.ENTRY_POINT_GROUP else real(**kw),
+    )
     model = tmp_path / "model.zip"
     model.write_text("")
     with pytest.raises(
@@ -60,7 +75,7 @@ def test_a_loader_whose_module_is_missing_names_the_extra(monkeypatch, tmp_path)
 def test_an_unknown_suffix_and_a_bad_registration_are_refused(tmp_path):
     model = tmp_path / "model.xyz"
     model.write_text("")
-    with pytest.raises(ValueError, match=r"no loader for model files '\.xyz'.*loaders: \.zip, \.mappo"):
+    with pytest.raises(ValueError, match=r"no loader for model files '\.xyz'.*loaders: \.mappo, \.zip"):
         registry.load_policy(str(model), make_config("paper"))
     with pytest.raises(ValueError, match="suffix must be a string starting with '.'"):
         registry.register_policy_loader("zip", lambda path, config: make_policy("zero", config))
