@@ -78,14 +78,17 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
     from sync_formation_env.tasks import make_task
 
     task = make_task(cfg.task) if cfg.task else None
+    scenario: Any = cfg.scenario
+    if cfg.train_sync_weight is not None:  # the learner's own reward weight: the task's override mechanism
+        base = task.config if task else make_config(cfg.scenario)
+        reward = dataclasses.replace(base.reward, sync=float(cfg.train_sync_weight))
+        task = make_task(cfg.task, reward=reward) if task else None
+        scenario = dataclasses.replace(base, reward=reward)
     cut: dict[str, Any] = {}
     if math.isfinite(cfg.train_episode_s):
         control_dt = (task.config if task else make_config(cfg.scenario)).control_dt
         cut = {"episode_steps": max(1, round(cfg.train_episode_s / control_dt))}
-    if cfg.train_sync_weight is None:
-        batched = task.batched_env(cfg.num_envs, **cut) if task else BatchedEnv(cfg.num_envs, cfg.scenario, **cut)
-    else:
-        batched = _with_sync_weight(task, cfg, cut)
+    batched = task.batched_env(cfg.num_envs, **cut) if task else BatchedEnv(cfg.num_envs, scenario, **cut)
     env: Any = batched
     if cfg.mode == "residual":
         env = ResidualBatchedEnv(
@@ -94,23 +97,6 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
     venv = SyncFormationVecEnv(env)
     seed_training_env(venv, cfg)
     return VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
-
-
-def _with_sync_weight(task: Any, cfg: TrainConfig, cut: dict[str, Any]) -> Any:
-    """The training environments of ``cfg`` with the reward's synchronisation weight set to ``train_sync_weight``."""
-    from sync_formation_env.multi import ConcatBatchedEnv
-    from sync_formation_env.scenarios import make_config
-
-    def reweighted(config: Any) -> Any:
-        return dataclasses.replace(config, reward=dataclasses.replace(config.reward, sync=float(cfg.train_sync_weight)))
-
-    if task is None:
-        return BatchedEnv(cfg.num_envs, reweighted(make_config(cfg.scenario)), **cut)
-    if not task.spec.procedural:
-        return BatchedEnv(cfg.num_envs, reweighted(task.config), **cut)
-    configs = task.formation_configs("train")  # as Task.batched_env: environment j runs formation j mod K
-    counts = [len(range(k, cfg.num_envs, len(configs))) for k in range(len(configs))]
-    return ConcatBatchedEnv([BatchedEnv(n, reweighted(c), **cut) for c, n in zip(configs, counts, strict=True) if n])
 
 
 def seed_training_env(venv: SyncFormationVecEnv | VecNormalize, cfg: TrainConfig) -> list[int]:
