@@ -74,11 +74,19 @@ class SyncGains:
 #: ``paper``: the values of SPEC §4. ``default``: the paper's structure with ``β`` scaled down so that
 #: the synchronisation mode stays well inside the sampled-data bound at the environment's 5 ms step
 #: (``dt·λ_max·β_max = 0.005·4·50 = 1`` against the limit 2), and a larger ``K_r`` so that the
-#: sliding variable settles in about a second (``K_r/m = 160/32 = 5 /s``) instead of 3 s.
+#: sliding variable settles in about a second (``K_r/m = 160/32 = 5 /s``) instead of 3 s. ``tuned``:
+#: ``default`` with tracking gains chosen on validation episodes (its comment below).
 GAIN_PRESETS: dict[str, SyncGains] = {
     "paper": SyncGains(),
     "default": SyncGains(
         beta=(40.0, 50.0), lam=(10.0, 10.0), k_r=(160.0, 160.0), k_sync=(100.0, 100.0), k_p=25.0, k_v=10.0
+    ),
+    # `default`'s coupling with tracking gains chosen by `python -m evaluation.gain_sweep` for the uncoupled
+    # heading_velocity law on the validation episodes of the paper, mismatch, noisy and slippery torque tasks
+    # (the lowest mean RMS position error among the 54 grid points whose RMS ε is no higher than `default`'s on
+    # every one of them: 0.83 / 0.92 / 0.82 / 0.85 × `default`'s RMS e there; docs/baseline.md)
+    "tuned": SyncGains(
+        beta=(40.0, 50.0), lam=(5.0, 5.0), k_r=(320.0, 320.0), k_sync=(100.0, 100.0), k_p=50.0, k_v=15.0
     ),
 }
 

@@ -78,6 +78,55 @@ def test_exploration_is_scaled_per_interface():
     assert res[0].gamma == pytest.approx(0.99)  # a residual held 10 steps of 5 ms: learner steps of 50 ms
 
 
+def test_a_cell_with_its_own_base_law_is_its_own_row_and_run():
+    task = "mismatch-torque-5ms-v0"
+    law = "uncoupled-heading_velocity-default"
+    own, best = lb.Cell(task, "residual", (0,), 1000, base=law), lb.Cell(task, "residual", (0,), 1000)
+    assert own.label == f"residual over {law}" and best.label == "residual"
+    [c_own] = lb.trial_configs(own, lb.Path("/tmp/x"), "uncoupled-heading-default")
+    [c_best] = lb.trial_configs(best, lb.Path("/tmp/x"), "uncoupled-heading-default")
+    assert (
+        c_own.base_policy == law and c_best.base_policy == "uncoupled-heading-default"
+    )  # its own, not the task's best
+    assert c_own.run_dir != c_best.run_dir and law in c_own.name
+    with pytest.raises(ValueError, match="unknown base law"):
+        lb.Cell(task, "residual", (0,), 1000, base="velocity_tracking")
+    with pytest.raises(ValueError, match="residual learners"):
+        lb.Cell(task, "ippo", (0,), 1000, base=law)
+
+
+def test_references_made_with_another_list_of_laws_are_made_again(tmp_path, monkeypatch):
+    """A gain preset added since a grid ran changes the candidates: the stored references are remade."""
+    made = []
+
+    def fake_refs(tid, max_episodes=None):
+        made.append(tid)
+        return {"best": "uncoupled", "best_torque": "uncoupled", "candidates": lb.analytic_candidates(tid),
+                "validation": {}, "test": {"uncoupled": _fake_result(0.1, task=tid)}}  # fmt: skip
+
+    monkeypatch.setattr(lb, "analytic_references", fake_refs)
+    monkeypatch.setattr("training.tune_runner.run_trials", lambda *a, **k: None)
+    (tmp_path / "analytic_references.json").write_text(json.dumps({TASK: {**fake_refs(TASK), "candidates": ["zero"]}}))
+    made.clear()
+    lb.run_leaderboard([], tmp_path)  # no cells: only the references of their tasks (none) are looked at
+    assert made == []
+    cells = [lb.Cell(TASK, "ippo", (0,), 10)]
+
+    def not_trained(*a, **k):
+        raise RuntimeError("nothing is trained in this test")
+
+    monkeypatch.setattr(lb, "select_and_test", not_trained)
+    with pytest.raises(RuntimeError, match="nothing is trained"):  # the trial never ran: stop at its evaluation
+        lb.run_leaderboard(cells, tmp_path)
+    assert made == [TASK]  # stale: made with the list ["zero"]
+    stored = json.loads((tmp_path / "analytic_references.json").read_text())[TASK]
+    assert stored["candidates"] == lb.analytic_candidates(TASK)
+    made.clear()
+    with pytest.raises(RuntimeError, match="nothing is trained"):
+        lb.run_leaderboard(cells, tmp_path)
+    assert made == []  # current: kept
+
+
 def test_selection_reads_validation_only_then_tests_once(tmp_path, monkeypatch):
     cfg = TrainConfig(task=TASK, mode="scratch", num_envs=2, n_steps=16, batch_size=64, total_timesteps=256,
                       checkpoint_every=128, out_dir=str(tmp_path), name="r", progress=False, log_every=64)  # fmt: skip

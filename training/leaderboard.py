@@ -81,7 +81,8 @@ def analytic_references(task_id: str, max_episodes: int | None = None) -> dict[s
     RMS position error, ``zero`` excluded) and the best torque law are chosen there, and only the shown
     laws and those two run on the test episodes, so the test episodes choose nothing.
 
-    :returns: ``{"best": name, "best_torque": name, "validation": {law: result}, "test": {law: result}}``.
+    :returns: ``{"best": name, "best_torque": name, "candidates": [law], "validation": {law: result},
+        "test": {law: result}}``.
     """
     val = {law: evaluate_on_task(task_id, law, "validation", max_episodes=max_episodes)
            for law in analytic_candidates(task_id)}  # fmt: skip
@@ -94,7 +95,7 @@ def analytic_references(task_id: str, max_episodes: int | None = None) -> dict[s
     best_torque = best_of([n for n in val if n not in VELOCITY_POLICY_NAMES])
     shown = list(dict.fromkeys([*_laws_for(task_id), best_torque, best]))
     test = {law: evaluate_on_task(task_id, law, "test", max_episodes=max_episodes) for law in shown}
-    return {"best": best, "best_torque": best_torque, "validation": val, "test": test}
+    return {"best": best, "best_torque": best_torque, "candidates": list(val), "validation": val, "test": test}
 
 
 # --- learned runs --------------------------------------------------------------------------------
@@ -145,7 +146,7 @@ def trial_configs(cell: Cell, out_dir: Path, base_policy: str) -> list[TrainConf
     tcfg = make_task(cell.task).config
     settings = learner.settings_for(tcfg.action_interface, tcfg.control_dt)
     if settings.get("mode") == "residual":
-        settings["base_policy"] = base_policy
+        settings["base_policy"] = cell.base or base_policy
     every = max(cell.robot_steps // 8, 1)
     return [
         TrainConfig(
@@ -155,7 +156,7 @@ def trial_configs(cell: Cell, out_dir: Path, base_policy: str) -> list[TrainConf
             total_timesteps=cell.robot_steps,
             time_budget_s=cell.time_budget_s,
             out_dir=str(out_dir / "runs"),
-            name=f"{cell.learner}_{cell.task}_s{s}",
+            name=cell.trial_name(s),
             checkpoint_every=every,
             log_every=max(min(every // 4, 50_000), 1),
             progress=False,
@@ -182,7 +183,8 @@ def run_leaderboard(
     refs_file = out / "analytic_references.json"
     refs: dict[str, Any] = json.loads(refs_file.read_text()) if resume and refs_file.is_file() else {}
     for tid in dict.fromkeys(c.task for c in cells):
-        if tid not in refs:
+        # references made with another list of laws (a law or gain preset added since) are made again
+        if tid not in refs or refs[tid].get("candidates") != analytic_candidates(tid):
             t0 = time.time()
             refs[tid] = analytic_references(tid, max_episodes)
             print(f"{tid}: best analytic law {refs[tid]['best']} (validation), {time.time() - t0:.0f} s")
@@ -209,7 +211,8 @@ def run_leaderboard(
             res.update(wall_s=summary["wall_s"], train_robot_steps=summary["timesteps"], run_dir=str(cfg.run_dir), seed=cfg.seed, base_policy=cfg.base_policy
                        if cfg.mode == "residual" else None)  # fmt: skip
             cache.write_text(json.dumps(res))
-        learned.setdefault((c.task, c.learner), []).append(res)
+        res["learner"], res["run_dir"] = c.learner, str(cfg.run_dir)  # where the run is now (a folder may move)
+        learned.setdefault((c.task, c.label), []).append(res)
     return write_outputs(out, refs, learned)
 
 

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from baselines import POLICY_NAMES, VELOCITY_POLICY_NAMES
 from sync_formation_env.tasks import make_task, task_ids
 
 __all__ = ["Learner", "LEARNERS", "Cell", "GRIDS"]
@@ -124,6 +125,10 @@ class Cell:
     :param seeds: training seeds.
     :param robot_steps: training budget per seed [robot-steps].
     :param time_budget_s: wall-clock cap per seed [s] (``inf``: none).
+    :param base: a residual learner's base law, a torque law of ``baselines.POLICY_NAMES`` (``None``: the
+        task's best torque law, chosen on validation when the grid runs). A cell with its own base is its
+        own row (:attr:`label`) and its runs carry the base in their names, so rows over different bases
+        never share a run.
     """
 
     task: str
@@ -131,6 +136,7 @@ class Cell:
     seeds: tuple[int, ...]
     robot_steps: int
     time_budget_s: float = math.inf
+    base: str | None = None
 
     def __post_init__(self) -> None:
         make_task(self.task)  # raises for an unknown id
@@ -141,6 +147,22 @@ class Cell:
             raise ValueError(f"learner {self.learner!r} cannot train on {self.task!r} ({iface} actions)")
         if not self.seeds or self.robot_steps < 1:
             raise ValueError(f"a cell needs training seeds and a budget >= 1, got {self.seeds!r}, {self.robot_steps}")
+        if self.base is not None:
+            if LEARNERS[self.learner].settings.get("mode") != "residual":
+                raise ValueError(f"base= is for residual learners; {self.learner!r} learns from scratch")
+            torque_laws = [n for n in POLICY_NAMES if n not in VELOCITY_POLICY_NAMES and n not in ("zero", "random")]
+            if self.base not in torque_laws:
+                raise ValueError(f"unknown base law {self.base!r}; torque laws: {', '.join(torque_laws)}")
+
+    @property
+    def label(self) -> str:
+        """The row's policy name: the learner's, with ``over <base>`` when the cell names its base."""
+        return self.learner if self.base is None else f"{self.learner} over {self.base}"
+
+    def trial_name(self, seed: int) -> str:
+        """The run name of training seed ``seed`` (the base law in it when the cell names one)."""
+        base = "" if self.base is None else f"_{self.base}"
+        return f"{self.learner}_{self.task}{base}_s{seed}"
 
 
 def _grid_acceptance() -> list[Cell]:
@@ -168,28 +190,35 @@ def _grid_full() -> list[Cell]:
 
 
 def _grid_measured() -> list[Cell]:
-    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in one sitting:
-    IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps; residual PPO with an annealed learning rate on
-    ``noisy``, ``mismatch`` and ``slippery`` at 5 seeds × 10 M; the constant-rate residual learner it replaced at
-    5 (``noisy``), 4 (``mismatch``) and 2 (``slippery``) seeds × 10 M; IPPO on the procedural task at 2 seeds
-    × 1.5 M."""
+    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in three sittings:
+    IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps; residual PPO with an annealed learning rate over
+    the task's best torque law on ``noisy``, ``mismatch`` and ``slippery`` (5 seeds × 10 M where run); the
+    same learner and its constant-rate predecessor over ``uncoupled-heading_velocity-default``, the best law
+    before the ``tuned`` gains existed (5 / 4 / 2 seeds for the constant rate, 5 for the annealed); IPPO on the
+    procedural task at 2 seeds × 1.5 M."""
+    old = "uncoupled-heading_velocity-default"  # the best torque law of every residual task before `tuned`
     cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 3_000_000, 900.0)]
-    cells += [Cell("noisy-torque-5ms-v0", "residual", tuple(range(5)), 10_000_000, 900.0)]
+    cells += [Cell("noisy-torque-5ms-v0", "residual", tuple(range(5)), 10_000_000, 900.0, base=old)]
     # seeds 2-3 of mismatch were added in a later sitting on a busier machine: their wall-clock cap is a guard
     # against a hung trial (2400 s), not a budget — every run of this grid trains 10 M robot-steps
-    cells += [Cell("mismatch-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
-    cells += [Cell("mismatch-torque-5ms-v0", "residual", (2, 3), 10_000_000, 2400.0)]
-    cells += [Cell("slippery-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0)]
-    # noisy first (the task nearest the goal), then mismatch and slippery seed by seed (Tune starts trials in order)
-    cells += [Cell("noisy-torque-5ms-v0", "residual_annealed", (0, 1, 2, 3, 4), 10_000_000, 2400.0)]
-    cells += [Cell("slippery-torque-5ms-v0", "residual_annealed", (3,), 10_000_000, 2400.0)]
+    cells += [Cell("mismatch-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0, base=old)]
+    cells += [Cell("mismatch-torque-5ms-v0", "residual", (2, 3), 10_000_000, 2400.0, base=old)]
+    cells += [Cell("slippery-torque-5ms-v0", "residual", (0, 1), 10_000_000, 900.0, base=old)]
+    cells += [Cell("noisy-torque-5ms-v0", "residual_annealed", (0, 1, 2, 3, 4), 10_000_000, 2400.0, base=old)]
+    cells += [Cell("slippery-torque-5ms-v0", "residual_annealed", (3,), 10_000_000, 2400.0, base=old)]
     cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0)
+        Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0, base=old)
         for k in (0, 1, 2, 4)
         for s in ("mismatch", "slippery")
     ]
-    cells += [Cell("mismatch-torque-5ms-v0", "residual_annealed", (3,), 10_000_000, 2400.0)]
+    cells += [Cell("mismatch-torque-5ms-v0", "residual_annealed", (3,), 10_000_000, 2400.0, base=old)]
     cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 1_500_000, 900.0)]
+    # over the best torque law of each task (`uncoupled-heading_velocity-tuned` on all three), seed by seed
+    cells += [
+        Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0)
+        for k in range(5)
+        for s in ("noisy", "mismatch", "slippery")
+    ]
     return cells
 
 

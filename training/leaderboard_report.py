@@ -44,11 +44,11 @@ def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str
         best_rms = ref["test"][best]["summary"]["rms_position_error"]["mean"]
         for law, res in ref["test"].items():
             rows.append(_row(task_id, law, "analytic", [res], robot_steps=0, wall_s=0.0, best_analytic=best))
-        for (tid, learner), runs in learned.items():
+        for (tid, label), runs in learned.items():
             if tid != task_id:
                 continue
             tests = [r["test"] for r in runs]
-            row = _row(tid, learner, learner, tests, best_analytic=best,
+            row = _row(tid, label, runs[0].get("learner", label), tests, best_analytic=best,
                        robot_steps=int(np.mean([r["robot_steps"] for r in runs])),
                        wall_s=float(np.mean([r["wall_s"] for r in runs])),
                        train_robot_steps=int(np.mean([r.get("train_robot_steps", r["robot_steps"]) for r in runs])),
