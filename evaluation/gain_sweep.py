@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from baselines import make_policy
-from baselines.gains import GAIN_PRESETS, SyncGains
 from baselines.controller_settings import REALISATIONS
+from baselines.gains import GAIN_PRESETS, SyncGains
 from baselines.synchronous import SynchronousController
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.tasks import make_task, task_ids
