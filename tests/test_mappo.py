@@ -160,3 +160,43 @@ def test_shipped_seed0_policy_loads_and_tracks():
     res = evaluate_on_task(TASK, str(path), "validation", max_episodes=2)
     assert len(res["episodes"]) == 2
     assert res["summary"]["rms_position_error"]["mean"] < 0.2  # docs: 0.073 m over the 16 validation episodes
+
+
+def test_mappo_is_a_learner_of_the_leaderboard(tmp_path):
+    """A ``TrainConfig(algo="mappo")`` trains through training.train (skipped when done), and the leaderboard's
+    selection evaluates its actor on validation then once on test, like a stable-baselines3 run."""
+    import dataclasses
+
+    from training import leaderboard as lb
+    from training.config import TrainConfig
+    from training.mappo_run import mappo_config
+    from training.train import train as train_any
+
+    [cfg] = lb.trial_configs(lb.Cell(TASK, "mappo", (0,), 400), tmp_path, "uncoupled")
+    assert cfg.algo == "mappo" and cfg.gamma == pytest.approx(0.99) and cfg.gae_lambda == pytest.approx(0.95)
+    small = dataclasses.replace(cfg, num_envs=2, n_steps=50, batch_size=50, n_epochs=1, progress=False)
+    m = mappo_config(small)
+    assert (m.num_envs, m.rollout_steps, m.minibatch_size, m.epochs, m.hidden, m.depth) == (2, 50, 50, 1, 64, 2)
+    run = train_any(small)
+    assert (run / "policy.mappo").is_file() and TrainConfig.from_json((run / "config.json").read_text()) == small
+    assert json.loads((run / "summary.json").read_text())["timesteps"] == 400
+    assert json.loads((run / "mappo_config.json").read_text())["rollout_steps"] == 50
+    assert train_any(small) == run  # done: skipped, not trained again
+    out = lb.select_and_test(run, TASK, max_episodes=2)
+    assert out["robot_steps"] == 400 and len(out["validation"]) == 1 and len(out["test"]["episodes"]) == 2
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"mode": "residual"}, "from scratch|needs a torque task"),
+        ({"task": ""}, "trains on a task"),
+        ({"net_arch": [64, 32]}, "equal hidden widths"),
+        ({"learning_rate_schedule": "linear"}, "does not take"),
+    ],  # fmt: skip
+)
+def test_mappo_training_configuration_refuses_what_it_cannot_do(change, message):
+    from training.config import TrainConfig
+
+    with pytest.raises(ValueError, match=message):
+        TrainConfig(**{"algo": "mappo", "task": TASK, "mode": "scratch", **change})

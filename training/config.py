@@ -16,7 +16,7 @@ from sync_formation_env.seeds import MAX_TRAIN_SEEDS, TRAIN_SEED_STRIDE
 
 __all__ = ["TrainConfig", "parse_args", "ALGOS", "MODES", "LR_SCHEDULES", "DEFAULT_LOG_STD_INIT"]
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "mappo")
 MODES = ("residual", "scratch")
 LR_SCHEDULES = ("constant", "linear")
 #: default ``log_std_init`` per mode: the residual's noise is scaled by alpha already (0.2·e^-1 = 0.07 of the
@@ -40,7 +40,9 @@ class TrainConfig:
         "mismatch", "environment scenario preset (sync_formation_env.scenario_names()); unused with --task"
     )
     task: str = _f("", "a task id of sync_formation_env.tasks (e.g. paper-vel-50ms-v0); overrides --scenario")
-    algo: str = _f("ppo", "learning algorithm: ppo or sac")
+    algo: str = _f(
+        "ppo", "learning algorithm: ppo or sac (stable-baselines3), or mappo (TorchRL, a --task, training.mappo_run)"
+    )
     mode: str = _f(
         "residual", "residual: learn a correction on top of the synchronous controller; scratch: learn the torques"
     )
@@ -135,8 +137,28 @@ class TrainConfig:
         self._check_task()
         self._check_and_resolve()
 
+    def _check_mappo(self) -> None:
+        """MAPPO (:mod:`training.mappo_run`) trains from scratch on a task; the stable-baselines3-only options
+        that would change its result are refused (checkpoints and VecNormalize do not apply: it normalises its
+        inputs itself and keeps its final actor)."""
+        if not self.task:
+            raise ValueError("algo mappo trains on a task: give --task (e.g. paper-vel-50ms-v0)")
+        if self.mode != "scratch":
+            raise ValueError(f"algo mappo learns from scratch: use --mode scratch, got {self.mode!r}")
+        if len(set(self.net_arch)) != 1:
+            raise ValueError(f"algo mappo needs equal hidden widths (e.g. --net-arch 64 64), got {self.net_arch!r}")
+        unsupported = {"learning_rate_schedule": self.learning_rate_schedule != "constant",
+                       "train_sync_weight": self.train_sync_weight is not None,
+                       "train_episode_s": math.isfinite(self.train_episode_s),
+                       "target_kl": math.isfinite(self.target_kl)}  # fmt: skip
+        bad = [k for k, on in unsupported.items() if on]
+        if bad:
+            raise ValueError(f"algo mappo does not take {bad} (stable-baselines3 options)")
+
     def _check_and_resolve(self) -> None:
         """The checks that tie fields together, and the mode-dependent defaults."""
+        if self.algo == "mappo":
+            self._check_mappo()
         if self.learning_rate_schedule not in LR_SCHEDULES:
             raise ValueError(
                 f"learning_rate_schedule must be one of {LR_SCHEDULES}, got {self.learning_rate_schedule!r}"

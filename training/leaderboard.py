@@ -47,6 +47,7 @@ from sync_formation_env.tasks import make_task
 
 from .config import TrainConfig
 from .leaderboard_grids import GRIDS, LEARNERS, Cell, Learner
+from .mappo_run import MAPPO_MODEL
 from .leaderboard_report import ROW_METRICS, aggregate, markdown_table, marl_eval_json, plot_curves, write_outputs
 
 __all__ = [
@@ -102,6 +103,8 @@ def analytic_references(task_id: str, max_episodes: int | None = None) -> dict[s
 def _candidates(run_dir: Path) -> list[tuple[int, Path, Path | None]]:
     """``(robot_steps, model, obs_rms)`` of the final model and every checkpoint of a run."""
     summary = json.loads((run_dir / "summary.json").read_text())
+    if (run_dir / MAPPO_MODEL).is_file():  # a MAPPO run keeps its final actor only
+        return [(int(summary["timesteps"]), run_dir / MAPPO_MODEL, None)]
     out = [(int(summary["timesteps"]), run_dir / "model.zip", run_dir / "obs_rms.npz")]
     ck = run_dir / "checkpoints"
     if ck.is_dir():
@@ -116,10 +119,11 @@ def _evaluate_model(run_dir: Path, model: Path, rms: Path | None, task_id: str, 
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         shutil.copy(run_dir / "config.json", d / "config.json")
-        shutil.copy(model, d / "model.zip")
+        target = d / (MAPPO_MODEL if model.suffix == Path(MAPPO_MODEL).suffix else "model.zip")
+        shutil.copy(model, target)
         if rms is not None and rms.is_file():
             shutil.copy(rms, d / "obs_rms.npz")
-        return evaluate_on_task(task_id, str(d / "model.zip"), split, max_episodes=max_episodes)
+        return evaluate_on_task(task_id, str(target), split, max_episodes=max_episodes)
 
 
 def select_and_test(run_dir: str | Path, task_id: str, max_episodes: int | None = None) -> dict[str, Any]:

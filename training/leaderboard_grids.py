@@ -105,6 +105,23 @@ LEARNERS: dict[str, Learner] = {
         interfaces=("torque",),
     ),
 }
+# MAPPO (TorchRL; the `marl` extra): the settings of docs/mappo.md's runs — 64 environments, rollouts of 200
+# steps, 10 epochs over minibatches of 1600 environment-steps, lr 3e-4, 64-64 tanh actor and critic (the
+# critic on the global state), γ and λ from the look-ahead in seconds as for every learner
+LEARNERS["mappo"] = Learner(
+    "mappo",
+    "TorchRL MAPPO: a shared actor on each robot's observation, a centralised critic on state() (extra marl)",
+    {
+        "algo": "mappo",
+        "mode": "scratch",
+        "num_envs": 64,
+        "n_steps": 200,
+        "n_epochs": 10,
+        "batch_size": 1600,
+        "learning_rate": 3e-4,
+        "net_arch": [64, 64],
+    },
+)
 # the residual learner with its learning rate annealed linearly to 0 over the budget: in the constant-rate runs two
 # of five seeds on noisy peaked at 3.75-5 M robot-steps and then degraded; one probe (noisy, training seed 1,
 # validation episodes) ended at RMS e 0.052 m against 0.061 m at its best constant-rate checkpoint
@@ -170,6 +187,7 @@ def _grid_acceptance() -> list[Cell]:
     cells = [
         Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), m20, 600.0),
         Cell("paper-torque-5ms-v0", "ippo", tuple(range(5)), m20, 600.0),
+        Cell("paper-vel-50ms-v0", "mappo", tuple(range(5)), m20, 600.0),
     ]
     cells += [
         Cell(f"{s}-torque-5ms-v0", "residual_annealed", tuple(range(5)), m20, 600.0)
@@ -192,7 +210,7 @@ def _grid_full() -> list[Cell]:
 def _grid_measured() -> list[Cell]:
     """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in three sittings:
     IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps; residual PPO with an annealed learning rate over
-    the task's best torque law on ``noisy``, ``mismatch`` and ``slippery`` (5 seeds × 10 M where run); the
+    the task's best torque law on ``noisy``, ``mismatch`` and ``slippery`` (3 seeds × 10 M); the
     same learner and its constant-rate predecessor over ``uncoupled-heading_velocity-default``, the best law
     before the ``tuned`` gains existed (5 / 4 / 2 seeds for the constant rate, 5 for the annealed); IPPO on the
     procedural task at 2 seeds × 1.5 M."""
@@ -213,10 +231,11 @@ def _grid_measured() -> list[Cell]:
     ]
     cells += [Cell("mismatch-torque-5ms-v0", "residual_annealed", (3,), 10_000_000, 2400.0, base=old)]
     cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 1_500_000, 900.0)]
-    # over the best torque law of each task (`uncoupled-heading_velocity-tuned` on all three), seed by seed
+    # over the best torque law of each task (`uncoupled-heading_velocity-tuned` on all three), seed by seed: 3
+    # seeds were what the sitting allowed
     cells += [
         Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0)
-        for k in range(5)
+        for k in range(3)
         for s in ("noisy", "mismatch", "slippery")
     ]
     return cells

@@ -141,7 +141,7 @@ def plot_curves(learned: dict[tuple[str, str], list[dict[str, Any]]], path: Path
                 data = list(csv.DictReader(f))
             if not data:
                 continue
-            x = [float(d["timesteps"]) for d in data]
+            x = [float(d["timesteps"] if "timesteps" in d else d["robot_steps"]) for d in data]  # SB3 / MAPPO
             w = [float(d["wall_s"]) for d in data]
             y = [float(d["team_mean_position_error"]) for d in data]
             label = f"{learner} · {tid}" if k == 0 else None

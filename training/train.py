@@ -259,6 +259,12 @@ def train(cfg: TrainConfig, callback: BaseCallback | None = None) -> Path:
         :class:`TrainingMonitor` at every step (e.g. to report intermediate evaluations to a
         scheduler); returning ``False`` from it stops the training early, like the time budget.
     """
+    if cfg.algo == "mappo":  # TorchRL's MAPPO, through the same configuration (training.mappo_run)
+        if callback is not None:
+            raise ValueError("algo mappo takes no stable-baselines3 callback")
+        from .mappo_run import train_mappo_run
+
+        return train_mappo_run(cfg)
     run = cfg.run_dir
     if (run / "model.zip").is_file() and (run / "config.json").is_file():
         if TrainConfig.from_json((run / "config.json").read_text()) != cfg:

@@ -1,0 +1,65 @@
+"""MAPPO as a run of :func:`training.train.train`: a :class:`~training.config.TrainConfig` with ``algo="mappo"``
+trains through :mod:`training.mappo` (TorchRL; the ``marl`` extra), so the leaderboard and the Ray Tune runner
+treat MAPPO like the stable-baselines3 learners.
+
+The run folder holds what :func:`training.mappo.train` writes (``policy.mappo``, ``progress.csv``,
+``summary.json``), with ``config.json`` the :class:`TrainConfig` (what a resumed grid compares) and
+``mappo_config.json`` the :class:`~training.mappo.MappoConfig` it became. ``summary.json`` also carries
+``timesteps`` (the robot-steps, as a stable-baselines3 run's summary names them).
+
+Field mapping: ``num_envs`` → ``num_envs``, ``n_steps`` → ``rollout_steps`` (control steps per environment per
+update), ``n_epochs`` → ``epochs``, ``batch_size`` → ``minibatch_size`` (environment-steps, each with every
+robot), ``net_arch`` → ``hidden`` × ``depth`` (equal widths only), ``clip_range`` → ``clip_epsilon``,
+``ent_coef`` → ``entropy_coef``; ``learning_rate``, ``gamma``, ``gae_lambda``, ``seed``, ``total_timesteps``,
+``time_budget_s``, ``torch_threads``, ``progress`` as they are. The options of the stable-baselines3 learners
+only (residual mode, gSDE, VecNormalize, checkpoints, SAC's) are refused by :class:`TrainConfig`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from .config import TrainConfig
+
+__all__ = ["mappo_config", "train_mappo_run", "MAPPO_MODEL"]
+
+MAPPO_MODEL = "policy.mappo"  #: the trained actor in a MAPPO run folder
+
+
+def mappo_config(cfg: TrainConfig):  # noqa: ANN201 — MappoConfig (torchrl is optional; imported lazily)
+    """The :class:`~training.mappo.MappoConfig` of a ``algo="mappo"`` training configuration."""
+    from .mappo import MappoConfig
+
+    if cfg.algo != "mappo":
+        raise ValueError(f"not a MAPPO configuration (algo {cfg.algo!r})")
+    return MappoConfig(
+        task=cfg.task, seed=cfg.seed, total_timesteps=cfg.total_timesteps, time_budget_s=cfg.time_budget_s,
+        out=cfg.out_dir, name=cfg.name, num_envs=cfg.num_envs, rollout_steps=cfg.n_steps, epochs=cfg.n_epochs,
+        minibatch_size=cfg.batch_size, learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+        clip_epsilon=cfg.clip_range, entropy_coef=cfg.ent_coef, hidden=cfg.net_arch[0], depth=len(cfg.net_arch),
+        torch_threads=cfg.torch_threads, progress=cfg.progress,
+    )  # fmt: skip
+
+
+def train_mappo_run(cfg: TrainConfig) -> Path:
+    """Train (or, when the folder already holds this configuration's policy, skip) one MAPPO run."""
+    run = cfg.run_dir
+    if (run / MAPPO_MODEL).is_file() and (run / "config.json").is_file():
+        if TrainConfig.from_json((run / "config.json").read_text()) != cfg:
+            raise ValueError(f"{run} holds a finished run with a different configuration; choose another --name")
+        print(f"{run}: already trained, skipping")
+        return run
+    mcfg = mappo_config(cfg)  # validated before any folder is made
+    if run.is_dir():  # an interrupted run: start it again (MAPPO keeps no checkpoints to resume from)
+        for f in ("progress.csv", "summary.json", MAPPO_MODEL):
+            (run / f).unlink(missing_ok=True)
+    from .mappo import train as train_mappo
+
+    train_mappo(mcfg)
+    (run / "mappo_config.json").write_text(mcfg.to_json())
+    (run / "config.json").write_text(cfg.to_json())
+    summary = json.loads((run / "summary.json").read_text())
+    summary["timesteps"] = summary["robot_steps"]
+    (run / "summary.json").write_text(json.dumps(summary, indent=2))
+    return run
