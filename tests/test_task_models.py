@@ -45,12 +45,12 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
     "name",
     [
         "ippo_paper_vel",
-        "residual_mismatch_5ms",
-        "residual_noisy_5ms",
-        "residual_slippery_5ms",
         "residual_annealed_noisy_5ms",
         "residual_annealed_mismatch_5ms",
         "residual_annealed_slippery_5ms",
+        "residual_annealed_over_tuned_noisy_5ms",
+        "residual_annealed_over_tuned_mismatch_5ms",
+        "residual_annealed_over_tuned_slippery_5ms",
     ],
 )
 def test_a_shipped_leaderboard_model_reproduces_its_recorded_validation_error(name):
