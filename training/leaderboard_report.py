@@ -134,7 +134,9 @@ def plot_curves(learned: dict[tuple[str, str], list[dict[str, Any]]], path: Path
         return
     import csv
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    n_rows = -(-len(learned) // 2)  # legend rows below the plots, two entries a row
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4 + 0.18 * n_rows))
+    colours = plt.get_cmap("tab20" if len(learned) > 10 else "tab10")
     for (tid, learner), runs in learned.items():
         for k, r in enumerate(runs):
             with open(Path(r["run_dir"]) / "progress.csv") as f:
@@ -145,15 +147,17 @@ def plot_curves(learned: dict[tuple[str, str], list[dict[str, Any]]], path: Path
             w = [float(d["wall_s"]) for d in data]
             y = [float(d["team_mean_position_error"]) for d in data]
             label = f"{learner} · {tid}" if k == 0 else None
-            axes[0].plot(x, y, lw=1, alpha=0.8, label=label, color=f"C{list(learned).index((tid, learner)) % 10}")
-            axes[1].plot(w, y, lw=1, alpha=0.8, color=f"C{list(learned).index((tid, learner)) % 10}")
+            colour = colours(list(learned).index((tid, learner)) % colours.N)
+            axes[0].plot(x, y, lw=1, alpha=0.8, label=label, color=colour)
+            axes[1].plot(w, y, lw=1, alpha=0.8, color=colour)
     for ax, xl in zip(axes, ("robot-steps", "wall-clock [s]"), strict=True):
         ax.set_xlabel(xl)
         ax.set_ylabel("training episodes' mean ‖e‖ [m]")
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
+    if learned:
+        fig.legend(loc="lower center", ncol=2, fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0.06 * n_rows / (1 + 0.045 * n_rows), 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
