@@ -99,7 +99,7 @@ def test_references_made_with_another_list_of_laws_are_made_again(tmp_path, monk
     """A gain preset added since a grid ran changes the candidates: the stored references are remade."""
     made = []
 
-    def fake_refs(tid, max_episodes=None):
+    def fake_refs(tid, max_episodes=None, variants=None):
         made.append(tid)
         return {"best": "uncoupled", "best_torque": "uncoupled", "candidates": lb.analytic_candidates(tid),
                 "validation": {}, "test": {"uncoupled": _fake_result(0.1, task=tid)}}  # fmt: skip
@@ -148,6 +148,19 @@ def test_selection_reads_validation_only_then_tests_once(tmp_path, monkeypatch):
     json.dumps(out, default=float)
 
 
+def test_a_quick_run_may_choose_among_fewer_variants(capsys):
+    every = lb.analytic_candidates(TASK)
+    few = lb.analytic_candidates(TASK, ["uncoupled-heading_velocity-tuned", "uncoupled-heading-default"])
+    assert few == ["zero", "synchronous", "uncoupled", "velocity_tracking", "uncoupled-heading-default",
+                   "uncoupled-heading_velocity-tuned"]  # fmt: skip
+    assert set(few) < set(every)
+    with pytest.raises(ValueError, match="unknown law variant"):
+        lb.analytic_candidates(TASK, ["nope"])
+    with pytest.raises(SystemExit) as exc:
+        lb.main(["--grid", "smoke", "--variants", "nope"])
+    assert exc.value.code == 2 and "unknown law variant" in capsys.readouterr().err
+
+
 def test_analytic_references_choose_on_validation(monkeypatch):
     calls = []
     variant = "uncoupled-heading_velocity-default"
@@ -176,7 +189,8 @@ def test_smoke_grid_end_to_end_through_ray(tmp_path):
     """The CI run of the leaderboard: train (Ray Tune), select on validation, test, write every output."""
     pytest.importorskip("ray", reason="the leaderboard runs its trials on Ray Tune: pip install '.[ray]'")
     out = tmp_path / "lb"
-    rows = lb.run_leaderboard(lb.GRIDS["smoke"](), out, num_cpus=2, max_episodes=2)
+    quick = ["uncoupled-heading_velocity-tuned"]  # one variant beside the shown laws: the CI run stays short
+    rows = lb.run_leaderboard(lb.GRIDS["smoke"](), out, num_cpus=2, max_episodes=2, variants=quick)
     for f in ("leaderboard.json", "leaderboard.md", "marl_eval.json", "analytic_references.json"):
         assert (out / f).is_file(), f
     data = json.loads((out / "leaderboard.json").read_text())
@@ -188,8 +202,10 @@ def test_smoke_grid_end_to_end_through_ray(tmp_path):
     me = json.loads((out / "marl_eval.json").read_text())
     assert set(me["sync_formation"]["paper-vel-50ms-v0"]["ippo"]) == {"run_0", "run_1"}
     # resumed: nothing is trained or evaluated again, the same table comes out
-    again = lb.run_leaderboard(lb.GRIDS["smoke"](), out, num_cpus=2, max_episodes=2)
+    again = lb.run_leaderboard(lb.GRIDS["smoke"](), out, num_cpus=2, max_episodes=2, variants=quick)
     assert again == rows
+    refs = json.loads((out / "analytic_references.json").read_text())[TASK]
+    assert refs["candidates"] == ["zero", "synchronous", "uncoupled", "velocity_tracking", *quick]
 
 
 def test_learner_settings_scale_with_the_control_step():

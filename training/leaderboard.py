@@ -68,14 +68,25 @@ def _laws_for(task_id: str) -> list[str]:
     return laws
 
 
-def analytic_candidates(task_id: str) -> list[str]:
+def analytic_candidates(task_id: str, variants: Sequence[str] | None = None) -> list[str]:
     """Every named analytic law that may be a task's best: the shown laws and each realisation × gain
-    variant of the synchronous and uncoupled laws (``baselines.POLICY_NAMES``, without ``random``)."""
+    variant of the synchronous and uncoupled laws (``baselines.POLICY_NAMES``, without ``random``).
+
+    :param variants: only these variants beside the shown laws (``None``: every one), e.g. for a quick run.
+    """
     laws = _laws_for(task_id)
-    return laws + [n for n in POLICY_NAMES if n not in laws and n != "random" and n not in VELOCITY_POLICY_NAMES]
+    every = [n for n in POLICY_NAMES if n not in laws and n != "random" and n not in VELOCITY_POLICY_NAMES]
+    if variants is None:
+        return laws + every
+    unknown = [v for v in variants if v not in every]
+    if unknown:
+        raise ValueError(f"unknown law variant(s) {unknown}; variants: {', '.join(every)}")
+    return laws + [n for n in every if n in variants]
 
 
-def analytic_references(task_id: str, max_episodes: int | None = None) -> dict[str, Any]:
+def analytic_references(
+    task_id: str, max_episodes: int | None = None, variants: Sequence[str] | None = None
+) -> dict[str, Any]:
     """The analytic laws of the task on validation and test, and the best law (chosen on validation).
 
     Every candidate of :func:`analytic_candidates` runs on the validation episodes; the best (lowest
@@ -86,7 +97,7 @@ def analytic_references(task_id: str, max_episodes: int | None = None) -> dict[s
         "test": {law: result}}``.
     """
     val = {law: evaluate_on_task(task_id, law, "validation", max_episodes=max_episodes)
-           for law in analytic_candidates(task_id)}  # fmt: skip
+           for law in analytic_candidates(task_id, variants)}  # fmt: skip
 
     def best_of(names: Sequence[str]) -> str:
         cands = [n for n in names if n != "zero"]
@@ -178,8 +189,13 @@ def run_leaderboard(
     address: str | None = None,
     max_episodes: int | None = None,
     resume: bool = True,
+    variants: Sequence[str] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run a grid (module docstring) and write its outputs; returns the leaderboard rows."""
+    """Run a grid (module docstring) and write its outputs; returns the leaderboard rows.
+
+    :param variants: the law variants that may be a task's best beside the shown laws (``None``: every named
+        one; :func:`analytic_candidates`) — fewer for a quick run, never for reported numbers.
+    """
     from .tune_runner import Trial, run_trials
 
     out = Path(out).resolve()
@@ -188,9 +204,9 @@ def run_leaderboard(
     refs: dict[str, Any] = json.loads(refs_file.read_text()) if resume and refs_file.is_file() else {}
     for tid in dict.fromkeys(c.task for c in cells):
         # references made with another list of laws (a law or gain preset added since) are made again
-        if tid not in refs or refs[tid].get("candidates") != analytic_candidates(tid):
+        if tid not in refs or refs[tid].get("candidates") != analytic_candidates(tid, variants):
             t0 = time.time()
-            refs[tid] = analytic_references(tid, max_episodes)
+            refs[tid] = analytic_references(tid, max_episodes, variants)
             print(f"{tid}: best analytic law {refs[tid]['best']} (validation), {time.time() - t0:.0f} s")
             refs_file.write_text(json.dumps(refs))
     trials, owner = [], {}
@@ -232,11 +248,24 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--address", default=None, help="join this Ray cluster instead of starting a local one")
     p.add_argument("--max-episodes", type=int, default=None, help="evaluate on the first K episodes only (smoke)")
     p.add_argument("--no-resume", action="store_true", help="start over instead of resuming")
+    p.add_argument(
+        "--variants",
+        nargs="+",
+        default=None,
+        help="only these law variants may be a task's best beside the shown laws (quick runs; default: all)",
+    )
     args = p.parse_args(argv)
     if args.max_episodes is not None and args.max_episodes < 1:
         p.error(f"--max-episodes must be >= 1, got {args.max_episodes}")
-    rows = run_leaderboard(GRIDS[args.grid](), args.out, num_cpus=args.num_cpus, address=args.address,
-                           max_episodes=args.max_episodes, resume=not args.no_resume)  # fmt: skip
+    cells = GRIDS[args.grid]()
+    try:  # an unknown variant is a usage error, found before any work
+        for tid in dict.fromkeys(c.task for c in cells):
+            analytic_candidates(tid, args.variants)
+    except ValueError as exc:
+        p.error(str(exc))
+    rows = run_leaderboard(cells, args.out, num_cpus=args.num_cpus, address=args.address,
+                           max_episodes=args.max_episodes, resume=not args.no_resume,
+                           variants=args.variants)  # fmt: skip
     print(markdown_table(rows))
 
 
