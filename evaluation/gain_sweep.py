@@ -31,7 +31,7 @@ from baselines.controller_settings import REALISATIONS
 from baselines.gains import GAIN_PRESETS, SyncGains
 from baselines.synchronous import SynchronousController
 from sync_formation_env._cli import DefaultsHelpFormatter
-from sync_formation_env.tasks import make_task, task_ids
+from sync_formation_env.tasks import make_task
 
 from .metrics import episode_metrics, summarise
 from .rollout import run_episodes
@@ -68,8 +68,7 @@ def sweep_gains(
     if preset not in GAIN_PRESETS:
         raise ValueError(f"unknown gain preset {preset!r}; presets: {', '.join(GAIN_PRESETS)}")
     for t in tasks:
-        make_task(t)  # an unknown id raises here, before any work
-        if make_task(t).spec.procedural:
+        if make_task(t).spec.procedural:  # an unknown id raises here, before any work
             raise ValueError(f"{t!r} is procedural (one engine per formation); sweep a fixed-formation task")
     names = ("lam", "k_r", "k_p", "k_v")
     if set(grid) != set(names):
@@ -157,9 +156,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--top", type=int, default=5, help="how many of the best gains to print")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    unknown = [t for t in args.tasks if t not in task_ids()]
-    if unknown:
-        p.error(f"unknown task(s) {unknown}; tasks: {', '.join(task_ids())}")
     grid = {"lam": args.lam, "k_r": args.k_r, "k_p": args.k_p, "k_v": args.k_v}
     try:
         lines = sweep_gains(args.tasks, grid, args.out, kind=args.kind, realisation=args.realisation,

@@ -203,6 +203,19 @@ class TrainConfig:
     def run_dir(self) -> Path:
         return Path(self.out_dir) / self.name
 
+    def finished(self, model_file: str) -> bool:
+        """Whether :attr:`run_dir` already holds this configuration's trained ``model_file``.
+
+        :raises ValueError: the folder holds a finished run of another configuration.
+        """
+        run = self.run_dir
+        if not ((run / model_file).is_file() and (run / "config.json").is_file()):
+            return False
+        if TrainConfig.from_json((run / "config.json").read_text()) != self:
+            raise ValueError(f"{run} holds a finished run with a different configuration; choose another --name")
+        print(f"{run}: already trained, skipping")
+        return True
+
     def to_json(self) -> str:
         d = dataclasses.asdict(self)
         for k in ("time_budget_s", "target_kl", "train_episode_s"):

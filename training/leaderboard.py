@@ -130,7 +130,7 @@ def _evaluate_model(run_dir: Path, model: Path, rms: Path | None, task_id: str, 
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         shutil.copy(run_dir / "config.json", d / "config.json")
-        target = d / (MAPPO_MODEL if model.suffix == Path(MAPPO_MODEL).suffix else "model.zip")
+        target = d / (MAPPO_MODEL if model.name == MAPPO_MODEL else "model.zip")
         shutil.copy(model, target)
         if rms is not None and rms.is_file():
             shutil.copy(rms, d / "obs_rms.npz")
@@ -228,7 +228,7 @@ def run_leaderboard(
         else:
             res = select_and_test(cfg.run_dir, c.task, max_episodes)
             summary = json.loads((cfg.run_dir / "summary.json").read_text())
-            res.update(wall_s=summary["wall_s"], train_robot_steps=summary["timesteps"], run_dir=str(cfg.run_dir), seed=cfg.seed, base_policy=cfg.base_policy
+            res.update(wall_s=summary["wall_s"], train_robot_steps=summary["timesteps"], seed=cfg.seed, base_policy=cfg.base_policy
                        if cfg.mode == "residual" else None)  # fmt: skip
             cache.write_text(json.dumps(res))
         res["learner"], res["run_dir"] = c.learner, str(cfg.run_dir)  # where the run is now (a folder may move)

@@ -21,10 +21,11 @@ import json
 from pathlib import Path
 
 from .config import TrainConfig
+from .mappo_policy import POLICY_SUFFIX
 
 __all__ = ["mappo_config", "train_mappo_run", "MAPPO_MODEL"]
 
-MAPPO_MODEL = "policy.mappo"  #: the trained actor in a MAPPO run folder
+MAPPO_MODEL = f"policy{POLICY_SUFFIX}"  #: the trained actor in a MAPPO run folder (what training.mappo writes)
 
 
 def mappo_config(cfg: TrainConfig):  # noqa: ANN201 — MappoConfig (torchrl is optional; imported lazily)
@@ -45,10 +46,7 @@ def mappo_config(cfg: TrainConfig):  # noqa: ANN201 — MappoConfig (torchrl is 
 def train_mappo_run(cfg: TrainConfig) -> Path:
     """Train (or, when the folder already holds this configuration's policy, skip) one MAPPO run."""
     run = cfg.run_dir
-    if (run / MAPPO_MODEL).is_file() and (run / "config.json").is_file():
-        if TrainConfig.from_json((run / "config.json").read_text()) != cfg:
-            raise ValueError(f"{run} holds a finished run with a different configuration; choose another --name")
-        print(f"{run}: already trained, skipping")
+    if cfg.finished(MAPPO_MODEL):
         return run
     mcfg = mappo_config(cfg)  # validated before any folder is made
     if run.is_dir():  # an interrupted run: start it again (MAPPO keeps no checkpoints to resume from)

@@ -266,10 +266,7 @@ def train(cfg: TrainConfig, callback: BaseCallback | None = None) -> Path:
 
         return train_mappo_run(cfg)
     run = cfg.run_dir
-    if (run / "model.zip").is_file() and (run / "config.json").is_file():
-        if TrainConfig.from_json((run / "config.json").read_text()) != cfg:
-            raise ValueError(f"{run} holds a finished run with a different configuration; choose another --name")
-        print(f"{run}: already trained, skipping")
+    if cfg.finished("model.zip"):
         return run
     run.mkdir(parents=True, exist_ok=True)
     (run / "config.json").write_text(cfg.to_json())
