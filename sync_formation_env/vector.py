@@ -142,6 +142,13 @@ class BatchedEnv:
         horizon), reported as a truncation, so a learner bootstraps its value there; the observation's
         time feature still counts toward the configured horizon. For training on the start of the task
         (where most of its error is) without changing what the policy observes.
+    :param stagger_starts: cut the first episode after each :meth:`reset` of environment ``j`` after a
+        number of control steps drawn uniformly from ``[1, episode_steps or max_steps]`` (a truncation,
+        as above), so that the environments' episodes are out of phase from then on. Without it every
+        environment starts together and a learner's short rollouts all see the same phase of the episode
+        (all start-up, then all steady state). The draw comes from its own generator, seeded from the
+        reset's seeds (fresh entropy when unseeded): the episodes themselves are those of an unstaggered
+        environment with the same seeds.
     :param settings: any :class:`~sync_formation_env.config.EnvConfig` field as a keyword override.
     """
 
@@ -156,6 +163,7 @@ class BatchedEnv:
         render_env: int = 0,
         render_size: int = 512,
         episode_steps: int | None = None,
+        stagger_starts: bool = False,
         **settings: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -164,6 +172,8 @@ class BatchedEnv:
             isinstance(episode_steps, bool) or not isinstance(episode_steps, (int, np.integer)) or episode_steps < 1
         ):
             raise ValueError(f"episode_steps must be an integer >= 1 or None, got {episode_steps!r}")
+        if not isinstance(stagger_starts, (bool, np.bool_)):
+            raise ValueError(f"stagger_starts must be True or False, got {stagger_starts!r}")
         if render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
         num_envs = int(num_envs)
@@ -180,6 +190,12 @@ class BatchedEnv:
         self.engine = Engine(self.config, batch_size=num_envs)
         #: episodes are cut (truncated) after this many control steps; ``None``: at the horizon only
         self.episode_steps = None if episode_steps is None else min(int(episode_steps), self.config.max_steps)
+        #: the first episode after each reset() is cut at a random step (``stagger_starts``)
+        self.stagger_starts = bool(stagger_starts)
+        # the step at which each environment's current episode is cut (a truncation); the horizon itself is
+        # the engine's, so only a cut before it is applied here
+        self._cut = np.full(num_envs, self.episode_steps or self.config.max_steps, dtype=np.int64)
+        self._cuts = self.episode_steps is not None or self.stagger_starts
         self._renderer = Renderer(self.config.formation, size=render_size) if render_mode else None
         self.observation_space = spaces.Box(self.engine.obs_low, self.engine.obs_high, (OBS_DIM,), np.float32)
         self.action_space = spaces.Box(
@@ -213,6 +229,13 @@ class BatchedEnv:
         res = self.engine.reset(self._rngs)  # type: ignore[arg-type]
         self._robot_params, self._param_factors = robot_param_arrays(self.engine)
         self._clear_stats(slice(None))
+        limit = self.episode_steps or self.config.max_steps
+        if self.stagger_starts:
+            seeds = [s for s in episode_seeds(seed, self.num_envs) if s is not None]
+            rng = np.random.default_rng(seeds if len(seeds) == self.num_envs else None)
+            self._cut[:] = rng.integers(1, limit + 1, size=self.num_envs)
+        else:
+            self._cut[:] = limit
         self._final_state = None
         self._started = True
         infos = batched_infos(self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors)
@@ -231,10 +254,8 @@ class BatchedEnv:
         if not self._started:
             raise RuntimeError("call reset() before step()")
         res = self.engine.step(actions)
-        if self.episode_steps is not None:  # a cut before the horizon is a truncation like the horizon's
-            res = res._replace(
-                truncated=res.truncated | ((self.engine.step_count >= self.episode_steps) & ~res.terminated)
-            )
+        if self._cuts:  # a cut before the horizon is a truncation like the horizon's
+            res = res._replace(truncated=res.truncated | ((self.engine.step_count >= self._cut) & ~res.terminated))
         state = self.engine.robot_state
         done = res.terminated | res.truncated
         ids = np.flatnonzero(done)
@@ -256,6 +277,7 @@ class BatchedEnv:
             state = state.copy()  # the reset below overwrites the finished environments' rows in place
             lateral, slipping = lateral.copy(), slipping.copy()
             self._clear_stats(ids)
+            self._cut[ids] = self.episode_steps or self.config.max_steps
             obs = self.engine.reset([self._rngs[j] for j in ids], env_ids=ids).obs  # type: ignore[misc]
             self._robot_params, self._param_factors = robot_param_arrays(self.engine)
         infos = batched_infos(self.engine, res, state, params, factors, lateral, slipping)
@@ -284,6 +306,7 @@ class BatchedEnv:
             return self.engine.last.obs
         self.engine.robot_state = self.engine.robot_state.copy()  # keep arrays handed out in infos intact
         self._clear_stats(ids)
+        self._cut[ids] = self.episode_steps or self.config.max_steps
         return self.engine.reset([self._rngs[j] for j in ids], env_ids=ids).obs  # type: ignore[misc]
 
     # ------------------------------------------------------------------------------------------

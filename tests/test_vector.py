@@ -223,3 +223,38 @@ def test_episode_steps_cuts_episodes_as_truncations_and_keeps_the_time_feature()
     for bad in (0, -1, True, 2.5):
         with pytest.raises(ValueError, match="episode_steps"):
             BatchedEnv(1, "paper", episode_steps=bad)
+
+
+def test_stagger_starts_cuts_only_the_first_episodes_at_seeded_random_steps_and_keeps_the_episodes():
+    kw = {"control_dt": 0.05}  # 200-step episodes
+    plain, stag = BatchedEnv(6, "paper", **kw), BatchedEnv(6, "paper", stagger_starts=True, **kw)
+    o_plain, _ = plain.reset(seed=3)
+    o_stag, _ = stag.reset(seed=3)
+    np.testing.assert_array_equal(o_stag, o_plain)  # the same first episodes, only cut
+    horizon = stag.config.max_steps
+    a = np.zeros((6, 4, 2), np.float32)
+    lengths: list[list[int]] = [[] for _ in range(6)]
+    second_start: dict[int, np.ndarray] = {}
+    for _ in range(horizon + 1):
+        obs, _, term, trunc, info = stag.step(a)
+        for j in np.flatnonzero(info["reset_mask"]):
+            assert trunc[j] and not term[j]  # a cut is a truncation
+            lengths[j].append(int(info["episode"]["length"][j]))
+            second_start.setdefault(int(j), obs[j].copy())
+    first = [ls[0] for ls in lengths]
+    assert all(1 <= n <= horizon for n in first) and len(set(first)) > 3  # out of phase
+    assert all(len(ls) == 1 for ls in lengths)  # the second episodes are not cut: none ends within a horizon
+    for _ in range(horizon):
+        obs_plain, _, _, _, info = plain.step(a)
+    assert info["reset_mask"].all()  # the plain episodes end together, at the horizon
+    for j, o in second_start.items():  # ... and their second episodes are the staggered ones' second episodes
+        np.testing.assert_array_equal(o, obs_plain[j])
+    again = BatchedEnv(6, "paper", stagger_starts=True, **kw)
+    again.reset(seed=3)
+    ends = []
+    for _ in range(horizon):
+        ends.append(again.step(a)[4]["reset_mask"].copy())
+    first_again = [int(np.flatnonzero(np.array(ends)[:, j])[0]) + 1 for j in range(6)]
+    assert first_again == first  # the draw is a function of the reset's seeds
+    with pytest.raises(ValueError, match="stagger_starts"):
+        BatchedEnv(1, "paper", stagger_starts=1)

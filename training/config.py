@@ -60,6 +60,11 @@ class TrainConfig:
         "new ones, so that more of the training data is the start-up, where most of the error is; the observation "
         "is unchanged and evaluation runs whole episodes (inf: whole episodes)",
     )
+    stagger_starts: bool = _f(
+        False,
+        "cut each training environment's first episode at a random step (a truncation), so that the "
+        "environments' episodes are out of phase and a rollout shorter than an episode sees every phase of it",
+    )
     train_sync_weight: float | None = _f(
         None,
         "weight of the synchronisation term of the training reward, in place of the task's (none: the task's "
@@ -122,6 +127,8 @@ class TrainConfig:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"{k} must be an integer >= 0, got {v!r}")
+        if not isinstance(self.stagger_starts, bool):
+            raise ValueError(f"stagger_starts must be True or False, got {self.stagger_starts!r}")
         if not (self.train_episode_s > 0):
             raise ValueError(f"train_episode_s must be > 0 s (inf: whole episodes), got {self.train_episode_s!r}")
         if not (self.time_budget_s > 0):
@@ -150,6 +157,7 @@ class TrainConfig:
         unsupported = {"learning_rate_schedule": self.learning_rate_schedule != "constant",
                        "train_sync_weight": self.train_sync_weight is not None,
                        "train_episode_s": math.isfinite(self.train_episode_s),
+                       "stagger_starts": self.stagger_starts,
                        "target_kl": math.isfinite(self.target_kl)}  # fmt: skip
         bad = [k for k, on in unsupported.items() if on]
         if bad:

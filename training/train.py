@@ -88,6 +88,8 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
     if math.isfinite(cfg.train_episode_s):
         control_dt = (task.config if task else make_config(cfg.scenario)).control_dt
         cut = {"episode_steps": max(1, round(cfg.train_episode_s / control_dt))}
+    if cfg.stagger_starts:
+        cut["stagger_starts"] = True
     batched = task.batched_env(cfg.num_envs, **cut) if task else BatchedEnv(cfg.num_envs, scenario, **cut)
     env: Any = batched
     if cfg.mode == "residual":
