@@ -24,7 +24,7 @@ from sync_formation_env._cli import DefaultsHelpFormatter
 __all__ = ["measure", "main"]
 
 
-def measure(task: str, num_envs: int, steps: int, n_steps: int, batch_size: int) -> dict[str, Any]:
+def measure(task: str, num_envs: int, steps: int, n_steps: int, batch_size: int, n_epochs: int = 5) -> dict[str, Any]:
     """Train for ``steps`` robot-steps and time the parts (see the module docstring)."""
     from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
     from stable_baselines3.ppo import PPO
@@ -64,6 +64,7 @@ def measure(task: str, num_envs: int, steps: int, n_steps: int, batch_size: int)
     try:
         with tempfile.TemporaryDirectory() as tmp:
             cfg = TrainConfig(task=task, mode="scratch", num_envs=num_envs, n_steps=n_steps, batch_size=batch_size,
+                              n_epochs=n_epochs,
                               total_timesteps=steps, out_dir=tmp, name="bench", progress=False, checkpoint_every=0,
                               log_every=max(steps // 4, 1))  # fmt: skip
             train(cfg)
@@ -72,7 +73,7 @@ def measure(task: str, num_envs: int, steps: int, n_steps: int, batch_size: int)
         SyncFormationVecEnv.step_wait, PPO.train, OnPolicyAlgorithm.learn = orig_step, orig_train, orig_learn
     wall = learn_wall["s"]
     return {
-        "task": task, "num_envs": num_envs, "n_steps": n_steps, "batch_size": batch_size, "robot_steps": done,
+        "task": task, "num_envs": num_envs, "n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs, "robot_steps": done,
         "learn_s": round(wall, 2), "robot_steps_per_s": round(done / wall),
         "env_share": round(timers["env"] / wall, 3), "update_share": round(timers["update"] / wall, 3),
         "collect_other_share": round(1 - (timers["env"] + timers["update"]) / wall, 3),
@@ -87,12 +88,14 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--steps", type=int, default=400_000, help="robot-steps per configuration")
     p.add_argument("--n-steps", type=int, default=128, help="PPO steps per slot per rollout")
     p.add_argument("--batch-size", type=int, default=4096, help="PPO minibatch size")
+    p.add_argument("--n-epochs", type=int, default=5, help="PPO epochs over each rollout")
     p.add_argument("--json", default=None, help="also write the rows to this file")
     args = p.parse_args(argv)
-    if args.steps < 1 or any(n < 1 for n in args.num_envs):
-        p.error("--steps and --num-envs must be >= 1")
-    rows = [measure(args.task, n, args.steps, args.n_steps, args.batch_size) for n in args.num_envs]
+    if args.steps < 1 or args.n_epochs < 1 or any(n < 1 for n in args.num_envs):
+        p.error("--steps, --n-epochs and --num-envs must be >= 1")
+    rows = [measure(args.task, n, args.steps, args.n_steps, args.batch_size, args.n_epochs) for n in args.num_envs]
     print(f"CPU: {platform.processor() or platform.machine()}")
+    print(f"n_steps {args.n_steps}, batch {args.batch_size}, epochs {args.n_epochs}")
     print("| num_envs | robot-steps/s | env | updates | collect (policy, SB3) |\n|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['num_envs']} | {r['robot_steps_per_s']:,} | {r['env_share']:.0%} | {r['update_share']:.0%} | "

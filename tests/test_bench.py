@@ -43,3 +43,21 @@ def test_bench_compare_needs_a_package_root(tmp_path):
         from benchmarks import bench_compare
 
         bench_compare.main([str(tmp_path), "--sizes", "1"])
+
+
+def test_train_throughput_times_a_tiny_run_and_splits_its_wall_clock():
+    pytest.importorskip("stable_baselines3")
+    from benchmarks import train_throughput
+
+    row = train_throughput.measure("paper-vel-50ms-v0", num_envs=2, steps=2048, n_steps=32, batch_size=256, n_epochs=1)
+    assert row["robot_steps"] >= 2048 and row["n_epochs"] == 1 and row["robot_steps_per_s"] > 0
+    shares = (row["env_share"], row["update_share"], row["collect_other_share"])
+    assert all(0 < s < 1 for s in shares) and sum(shares) == pytest.approx(1.0, abs=2e-3)
+
+
+def test_train_throughput_rejects_bad_sizes(capsys):
+    from benchmarks import train_throughput
+
+    with pytest.raises(SystemExit):
+        train_throughput.main(["--n-epochs", "0"])
+    assert "--n-epochs" in capsys.readouterr().err
