@@ -30,6 +30,7 @@ class Learner:
     :param gae_horizon_s: look-ahead of GAE's ``λ`` [s] (``None``: ``gae_lambda`` as in ``settings``).
     :param exploration_hold_s: per action interface, how long the exploration noise is held [s]: gSDE with
         its noise redrawn every ``round(hold / control_dt)`` control steps where that is more than one.
+    :param superseded: a learner kept for the rows measured with it, left out of the ``full`` grid.
     """
 
     name: str
@@ -40,6 +41,8 @@ class Learner:
     discount_horizon_s: float | None = 5.0
     gae_horizon_s: float | None = 1.0
     exploration_hold_s: dict[str, float] = field(default_factory=dict)
+    #: kept for the rows measured with it; the ``full`` grid leaves it out
+    superseded: bool = False
 
     def settings_for(self, interface: str, control_dt: float) -> dict[str, Any]:
         """The training settings on a task with action interface ``interface`` and policy step ``control_dt``.
@@ -67,6 +70,42 @@ LEARNERS: dict[str, Learner] = {
     "ippo": Learner(
         "ippo",
         "PPO from scratch, one policy shared by every robot (independent learners, parameter sharing; SB3)",
+        # 128 environments whose first episodes are cut at random steps (stagger_starts), so that rollouts of 32
+        # steps (1.6 s of a 10 s episode at 50 ms) see every phase of the episode; without the stagger every
+        # environment is in the same phase and the same rollouts stalled at ~0.9 m (docs/leaderboard.md, the
+        # probes). 5 epochs: 2 epochs reach the 40 k robot-steps/s target but did not learn in the same time.
+        # The learning rate decays linearly to 0 over the budget, so a cell's budget must fit its time cap.
+        {
+            "algo": "ppo",
+            "mode": "scratch",
+            "num_envs": 128,
+            "batch_size": 4096,
+            "n_steps": 32,
+            "n_epochs": 5,
+            "learning_rate": 3e-4,
+            "net_arch": [64, 64],
+            "stagger_starts": True,
+            "learning_rate_schedule": "linear",
+        },
+        # exploration scaled to the plant: σ = 0.37 of the limits on both interfaces; on torques the noise is
+        # held 50 ms (gSDE), since the plant integrates a torque twice and averages i.i.d. 5 ms draws away
+        # (docs/tasks.md, the probes). Torque tasks keep the earlier settings (`ippo_e5`): the new ones were
+        # probed on velocity commands only.
+        per_interface={
+            "velocity": {"log_std_init": -1.0},
+            "torque": {
+                "log_std_init": -1.0,
+                "num_envs": 32,
+                "n_steps": 256,
+                "stagger_starts": False,
+                "learning_rate_schedule": "constant",
+            },
+        },
+        exploration_hold_s={"torque": 0.05},
+    ),
+    "ippo_e5": Learner(
+        "ippo_e5",
+        "the earlier IPPO settings: 32 environments in phase, rollouts of 128 steps (256 at 5 ms), 5 epochs",
         {
             "algo": "ppo",
             "mode": "scratch",
@@ -77,11 +116,9 @@ LEARNERS: dict[str, Learner] = {
             "learning_rate": 3e-4,
             "net_arch": [64, 64],
         },
-        # exploration scaled to the plant: σ = 0.37 of the limits on both interfaces; on torques the noise is
-        # held 50 ms (gSDE), since the plant integrates a torque twice and averages i.i.d. 5 ms draws away
-        # (docs/tasks.md, the probes)
         per_interface={"velocity": {"log_std_init": -1.0}, "torque": {"log_std_init": -1.0, "n_steps": 256}},
         exploration_hold_s={"torque": 0.05},
+        superseded=True,
     ),
     "residual": Learner(
         "residual",
@@ -185,7 +222,9 @@ class Cell:
 def _grid_acceptance() -> list[Cell]:
     m20 = 20_000_000
     cells = [
-        Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), m20, 600.0),
+        # 12 M: the budget over which IPPO's learning rate decays must fit the 10 minutes (two runs on two cores
+        # of the machine of docs/leaderboard.md train about 12.5 M in 600 s)
+        Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 12_000_000, 600.0),
         Cell("paper-torque-5ms-v0", "ippo", tuple(range(5)), m20, 600.0),
         Cell("paper-vel-50ms-v0", "mappo", tuple(range(5)), m20, 600.0),
     ]
@@ -202,20 +241,21 @@ def _grid_full() -> list[Cell]:
     for tid in task_ids():
         iface = make_task(tid).config.action_interface
         for name, learner in LEARNERS.items():
-            if iface in learner.interfaces and (tid, name) not in done:
+            if iface in learner.interfaces and (tid, name) not in done and not learner.superseded:
                 cells.append(Cell(tid, name, (0, 1, 2), 20_000_000, 600.0))
     return cells
 
 
 def _grid_measured() -> list[Cell]:
-    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in three sittings:
-    IPPO on ``paper-vel-50ms`` at 5 seeds × 3 M robot-steps; residual PPO with an annealed learning rate over
-    the task's best torque law on ``noisy``, ``mismatch`` and ``slippery`` (3 seeds × 10 M); the
+    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in five sittings:
+    IPPO on ``paper-vel-50ms`` at 5 seeds × 12 M robot-steps within 10 minutes a seed, and its earlier settings
+    (``ippo_e5``) at 5 seeds × 3 M; MAPPO there at 5 seeds × 10 minutes; residual PPO with an annealed learning
+    rate over the task's best torque law on ``noisy``, ``mismatch`` and ``slippery`` (5 seeds × 10 M); the
     same learner and its constant-rate predecessor over ``uncoupled-heading_velocity-default``, the best law
-    before the ``tuned`` gains existed (5 / 4 / 2 seeds for the constant rate, 5 for the annealed); IPPO on the
-    procedural task at 2 seeds × 1.5 M."""
+    before the ``tuned`` gains existed (5 / 4 / 2 seeds for the constant rate, 5 for the annealed); ``ippo_e5``
+    on the procedural task at 2 seeds × 1.5 M."""
     old = "uncoupled-heading_velocity-default"  # the best torque law of every residual task before `tuned`
-    cells = [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 3_000_000, 900.0)]
+    cells = [Cell("paper-vel-50ms-v0", "ippo_e5", tuple(range(5)), 3_000_000, 900.0)]
     cells += [Cell("noisy-torque-5ms-v0", "residual", tuple(range(5)), 10_000_000, 900.0, base=old)]
     # seeds 2-3 of mismatch were added in a later sitting on a busier machine: their wall-clock cap is a guard
     # against a hung trial (2400 s), not a budget — every run of this grid trains 10 M robot-steps
@@ -230,22 +270,27 @@ def _grid_measured() -> list[Cell]:
         for s in ("mismatch", "slippery")
     ]
     cells += [Cell("mismatch-torque-5ms-v0", "residual_annealed", (3,), 10_000_000, 2400.0, base=old)]
-    cells += [Cell("procedural-vel-50ms-v0", "ippo", (0, 1), 1_500_000, 900.0)]
-    # over the best torque law of each task (`uncoupled-heading_velocity-tuned` on all three), seed by seed: 3
-    # seeds were what the sitting allowed
+    cells += [Cell("procedural-vel-50ms-v0", "ippo_e5", (0, 1), 1_500_000, 900.0)]
+    # IPPO with staggered starts and an annealed learning rate: 12 M robot-steps within the acceptance's 10 minutes
+    cells += [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 12_000_000, 600.0)]
+    # MAPPO (TorchRL) as the acceptance grid has it: 10 minutes a seed
+    cells += [Cell("paper-vel-50ms-v0", "mappo", tuple(range(5)), 20_000_000, 600.0)]
+    # over the best torque law of each task (`uncoupled-heading_velocity-tuned` on all three), seed by seed:
+    # seeds 0-2 in one sitting, 3-4 in the next
     cells += [
         Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0)
-        for k in range(3)
+        for k in range(5)
         for s in ("noisy", "mismatch", "slippery")
     ]
     return cells
 
 
-#: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about two hours
-#: on two cores), ``acceptance`` (the rows the benchmark's goals are judged on: 20 M robot-steps, 5 seeds),
+#: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about seven hours
+#: on two cores), ``acceptance`` (the rows the benchmark's goals are judged on: 5 seeds, 10 minutes a seed),
 #: ``full`` (every task × every learner that fits it)
 GRIDS: dict[str, Any] = {
-    "smoke": lambda: [Cell("paper-vel-50ms-v0", "ippo", (0, 1), 4096)],
+    # one rollout of the ippo learner (128 environments × 4 robots × 32 steps), so 8 checkpoints, as in a real run
+    "smoke": lambda: [Cell("paper-vel-50ms-v0", "ippo", (0, 1), 16_384)],
     "measured": _grid_measured,
     "acceptance": _grid_acceptance,
     "full": _grid_full,
