@@ -45,6 +45,8 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
     "name",
     [
         "ippo_paper_vel",
+        "ippo_e5_paper_vel",
+        "mappo_paper_vel",
         "residual_annealed_noisy_5ms",
         "residual_annealed_mismatch_5ms",
         "residual_annealed_slippery_5ms",
@@ -64,6 +66,9 @@ def test_a_shipped_leaderboard_model_reproduces_its_recorded_validation_error(na
     d = Path(__file__).resolve().parent.parent / "models" / name
     rec = json.loads((d / "summary.json").read_text())
     kept = dict(map(tuple, rec["validation_rms_position_error_by_checkpoint"]))[rec["kept_checkpoint_robot_steps"]]
-    got = evaluate_on_task(rec["task"], str(d / "model.zip"), "validation")
+    model = d / "model.zip" if (d / "model.zip").is_file() else d / "policy.mappo"  # SB3 or TorchRL MAPPO
+    if model.suffix == ".mappo":
+        pytest.importorskip("torchrl")
+    got = evaluate_on_task(rec["task"], str(model), "validation")
     assert got["summary"]["rms_position_error"]["mean"] == pytest.approx(kept, rel=1e-3)
     assert got["summary"]["terminated"]["mean"] == 0.0
