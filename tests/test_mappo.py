@@ -193,6 +193,7 @@ def test_mappo_is_a_learner_of_the_leaderboard(tmp_path):
         ({"task": ""}, "trains on a task"),
         ({"net_arch": [64, 32]}, "equal hidden widths"),
         ({"learning_rate_schedule": "linear"}, "does not take"),
+        ({"stagger_starts": True}, "does not take"),
     ],  # fmt: skip
 )
 def test_mappo_training_configuration_refuses_what_it_cannot_do(change, message):

@@ -332,6 +332,25 @@ def test_train_episode_s_cuts_training_episodes_only(tmp_path):
         TC(train_episode_s=0.0)
 
 
+def test_stagger_starts_reaches_the_training_environments(tmp_path):
+    from training.config import TrainConfig as TC
+    from training.train import make_training_env
+
+    cfg = TC(task="paper-vel-50ms-v0", mode="scratch", stagger_starts=True, num_envs=8, out_dir=str(tmp_path),
+             progress=False)  # fmt: skip
+    assert TC.from_json(cfg.to_json()) == cfg
+    venv = make_training_env(cfg)
+    venv.reset()
+    batched = venv.venv.batched_env
+    assert batched.stagger_starts and len(set(batched._cut.tolist())) > 1  # first episodes cut at different steps
+    venv.close()
+    plain = make_training_env(TC(task="paper-vel-50ms-v0", mode="scratch", num_envs=2, out_dir=str(tmp_path)))
+    assert not plain.venv.batched_env.stagger_starts
+    plain.close()
+    with pytest.raises(ValueError, match="stagger_starts"):
+        TC(stagger_starts=1)
+
+
 @pytest.mark.parametrize("task", ["noisy-torque-5ms-v0", "procedural-vel-50ms-v0"])
 def test_train_sync_weight_changes_only_the_training_rewards_sync_term(task):
     from sync_formation_env.tasks import make_task
