@@ -194,7 +194,8 @@ class BatchedEnv:
         self.stagger_starts = bool(stagger_starts)
         # the step at which each environment's current episode is cut (a truncation); the horizon itself is
         # the engine's, so only a cut before it is applied here
-        self._cut = np.full(num_envs, self.episode_steps or self.config.max_steps, dtype=np.int64)
+        self._episode_limit = self.episode_steps or self.config.max_steps  # a whole episode's steps
+        self._cut = np.full(num_envs, self._episode_limit, dtype=np.int64)
         self._cuts = self.episode_steps is not None or self.stagger_starts
         self._renderer = Renderer(self.config.formation, size=render_size) if render_mode else None
         self.observation_space = spaces.Box(self.engine.obs_low, self.engine.obs_high, (OBS_DIM,), np.float32)
@@ -229,13 +230,12 @@ class BatchedEnv:
         res = self.engine.reset(self._rngs)  # type: ignore[arg-type]
         self._robot_params, self._param_factors = robot_param_arrays(self.engine)
         self._clear_stats(slice(None))
-        limit = self.episode_steps or self.config.max_steps
         if self.stagger_starts:
             seeds = [s for s in episode_seeds(seed, self.num_envs) if s is not None]
             rng = np.random.default_rng(seeds if len(seeds) == self.num_envs else None)
-            self._cut[:] = rng.integers(1, limit + 1, size=self.num_envs)
+            self._cut[:] = rng.integers(1, self._episode_limit + 1, size=self.num_envs)
         else:
-            self._cut[:] = limit
+            self._cut[:] = self._episode_limit
         self._final_state = None
         self._started = True
         infos = batched_infos(self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors)
@@ -277,7 +277,7 @@ class BatchedEnv:
             state = state.copy()  # the reset below overwrites the finished environments' rows in place
             lateral, slipping = lateral.copy(), slipping.copy()
             self._clear_stats(ids)
-            self._cut[ids] = self.episode_steps or self.config.max_steps
+            self._cut[ids] = self._episode_limit
             obs = self.engine.reset([self._rngs[j] for j in ids], env_ids=ids).obs  # type: ignore[misc]
             self._robot_params, self._param_factors = robot_param_arrays(self.engine)
         infos = batched_infos(self.engine, res, state, params, factors, lateral, slipping)
@@ -306,7 +306,7 @@ class BatchedEnv:
             return self.engine.last.obs
         self.engine.robot_state = self.engine.robot_state.copy()  # keep arrays handed out in infos intact
         self._clear_stats(ids)
-        self._cut[ids] = self.episode_steps or self.config.max_steps
+        self._cut[ids] = self._episode_limit
         return self.engine.reset([self._rngs[j] for j in ids], env_ids=ids).obs  # type: ignore[misc]
 
     # ------------------------------------------------------------------------------------------

@@ -65,6 +65,26 @@ class Learner:
         return out
 
 
+# the earlier IPPO settings, kept as the `ippo_e5` learner for the rows measured with them; `ippo` keeps them on
+# torque tasks
+_IPPO_E5 = Learner(
+    "ippo_e5",
+    "the earlier IPPO settings: 32 environments in phase, rollouts of 128 steps (256 at 5 ms), 5 epochs",
+    {
+        "algo": "ppo",
+        "mode": "scratch",
+        "num_envs": 32,
+        "batch_size": 4096,
+        "n_steps": 128,
+        "n_epochs": 5,
+        "learning_rate": 3e-4,
+        "net_arch": [64, 64],
+    },
+    per_interface={"velocity": {"log_std_init": -1.0}, "torque": {"log_std_init": -1.0, "n_steps": 256}},
+    exploration_hold_s={"torque": 0.05},
+    superseded=True,
+)
+
 #: the learners; hyper-parameters documented in docs/leaderboard.md
 LEARNERS: dict[str, Learner] = {
     "ippo": Learner(
@@ -94,32 +114,15 @@ LEARNERS: dict[str, Learner] = {
         per_interface={
             "velocity": {"log_std_init": -1.0},
             "torque": {
-                "log_std_init": -1.0,
-                "num_envs": 32,
-                "n_steps": 256,
+                **_IPPO_E5.settings,
+                **_IPPO_E5.per_interface["torque"],
                 "stagger_starts": False,
                 "learning_rate_schedule": "constant",
             },
         },
         exploration_hold_s={"torque": 0.05},
     ),
-    "ippo_e5": Learner(
-        "ippo_e5",
-        "the earlier IPPO settings: 32 environments in phase, rollouts of 128 steps (256 at 5 ms), 5 epochs",
-        {
-            "algo": "ppo",
-            "mode": "scratch",
-            "num_envs": 32,
-            "batch_size": 4096,
-            "n_steps": 128,
-            "n_epochs": 5,
-            "learning_rate": 3e-4,
-            "net_arch": [64, 64],
-        },
-        per_interface={"velocity": {"log_std_init": -1.0}, "torque": {"log_std_init": -1.0, "n_steps": 256}},
-        exploration_hold_s={"torque": 0.05},
-        superseded=True,
-    ),
+    "ippo_e5": _IPPO_E5,
     "residual": Learner(
         "residual",
         "PPO residual over the task's best torque law (zero-initialised, held 10 control steps; SB3)",
