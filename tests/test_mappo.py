@@ -143,6 +143,7 @@ def test_loader_rejects_another_robot_count(tmp_path):
         (["--gamma", "1.5"], "gamma must be in"),
         (["--backend", "ray"], "invalid choice"),
         (["--learning-rate", "nan"], "learning_rate must be a number > 0"),
+        (["--checkpoint-every", "-1"], "checkpoint_every must be an integer >= 0"),
     ],
 )
 def test_cli_rejects_bad_values(flags, message, capsys):
@@ -172,18 +173,24 @@ def test_mappo_is_a_learner_of_the_leaderboard(tmp_path):
     from training.mappo_run import mappo_config
     from training.train import train as train_any
 
-    [cfg] = lb.trial_configs(lb.Cell(TASK, "mappo", (0,), 400), tmp_path, "uncoupled")
+    [cfg] = lb.trial_configs(lb.Cell(TASK, "mappo", (0,), 1200), tmp_path, "uncoupled")
     assert cfg.algo == "mappo" and cfg.gamma == pytest.approx(0.99) and cfg.gae_lambda == pytest.approx(0.95)
     small = dataclasses.replace(cfg, num_envs=2, n_steps=50, batch_size=50, n_epochs=1, progress=False)
     m = mappo_config(small)
     assert (m.num_envs, m.rollout_steps, m.minibatch_size, m.epochs, m.hidden, m.depth) == (2, 50, 50, 1, 64, 2)
+    assert m.checkpoint_every == cfg.checkpoint_every == 150  # the cell's: an eighth of the budget
     run = train_any(small)
     assert (run / "policy.mappo").is_file() and TrainConfig.from_json((run / "config.json").read_text()) == small
-    assert json.loads((run / "summary.json").read_text())["timesteps"] == 400
+    assert json.loads((run / "summary.json").read_text())["timesteps"] == 1200
     assert json.loads((run / "mappo_config.json").read_text())["rollout_steps"] == 50
+    # 400 robot-steps an update: a checkpoint after the first two updates, the final actor after the third
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["policy_400.mappo", "policy_800.mappo"]
     assert train_any(small) == run  # done: skipped, not trained again
     out = lb.select_and_test(run, TASK, max_episodes=2)
-    assert out["robot_steps"] == 400 and len(out["validation"]) == 1 and len(out["test"]["episodes"]) == 2
+    # every actor scored on validation, the best (ties: the later) tested
+    assert [s for s, _ in out["validation"]] == [400, 800, 1200]
+    best = min(out["validation"], key=lambda v: (v[1], -v[0]))
+    assert out["robot_steps"] == best[0] and len(out["test"]["episodes"]) == 2
 
 
 @pytest.mark.parametrize(

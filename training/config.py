@@ -146,8 +146,8 @@ class TrainConfig:
 
     def _check_mappo(self) -> None:
         """MAPPO (:mod:`training.mappo_run`) trains from scratch on a task; the stable-baselines3-only options
-        that would change its result are refused (checkpoints and VecNormalize do not apply: it normalises its
-        inputs itself and keeps its final actor)."""
+        that would change its result are refused (VecNormalize does not apply: it normalises its inputs itself;
+        its checkpoints are actors, ``checkpoints/policy_<robot-steps>.mappo``)."""
         if not self.task:
             raise ValueError("algo mappo trains on a task: give --task (e.g. paper-vel-50ms-v0)")
         if self.mode != "scratch":

@@ -114,10 +114,12 @@ def analytic_references(
 def _candidates(run_dir: Path) -> list[tuple[int, Path, Path | None]]:
     """``(robot_steps, model, obs_rms)`` of the final model and every checkpoint of a run."""
     summary = json.loads((run_dir / "summary.json").read_text())
-    if (run_dir / MAPPO_MODEL).is_file():  # a MAPPO run keeps its final actor only
-        return [(int(summary["timesteps"]), run_dir / MAPPO_MODEL, None)]
-    out = [(int(summary["timesteps"]), run_dir / "model.zip", run_dir / "obs_rms.npz")]
     ck = run_dir / "checkpoints"
+    if (run_dir / MAPPO_MODEL).is_file():  # a MAPPO run: its final actor and its checkpoints (actors, no stats)
+        out = [(int(summary["timesteps"]), run_dir / MAPPO_MODEL, None)]
+        out += [(int(m.stem.split("_")[1]), m, None) for m in ck.glob(f"policy_*{Path(MAPPO_MODEL).suffix}")]
+        return sorted(out, key=lambda c: c[0])
+    out = [(int(summary["timesteps"]), run_dir / "model.zip", run_dir / "obs_rms.npz")]
     if ck.is_dir():
         for m in sorted(ck.glob("model_*.zip")):
             steps = int(m.stem.split("_")[1])
@@ -130,7 +132,7 @@ def _evaluate_model(run_dir: Path, model: Path, rms: Path | None, task_id: str, 
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         shutil.copy(run_dir / "config.json", d / "config.json")
-        target = d / (MAPPO_MODEL if model.name == MAPPO_MODEL else "model.zip")
+        target = d / (MAPPO_MODEL if model.suffix == Path(MAPPO_MODEL).suffix else "model.zip")
         shutil.copy(model, target)
         if rms is not None and rms.is_file():
             shutil.copy(rms, d / "obs_rms.npz")

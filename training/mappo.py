@@ -19,7 +19,9 @@ test seed); torch is seeded with ``seed``.
 Outputs under ``<out>/<name>/`` (``name`` defaults to ``mappo_<task>_s<seed>``): ``config.json``,
 ``progress.csv`` (learning curve: robot-steps, wall-clock, the finished training episodes' mean errors and
 the losses), ``policy.mappo`` (the actor, loadable by ``evaluation.load_policy`` / ``evaluation.evaluate
---policy`` / ``evaluation.task_eval``) and ``summary.json`` (``robot_steps``, ``wall_s``, ...).
+--policy`` / ``evaluation.task_eval``), ``summary.json`` (``robot_steps``, ``wall_s``, ...) and, with
+``--checkpoint-every``, ``checkpoints/policy_<robot-steps>.mappo`` (the actor as it was then; none after the
+last update, whose actor is ``policy.mappo``).
 """
 
 from __future__ import annotations
@@ -82,6 +84,9 @@ class MappoConfig:
     norm_steps: int = 200  #: control steps of random actions used to measure the input normalisation
     torch_threads: int = 1  #: torch intra-op threads
     progress: bool = True  #: print a progress line after every update
+    checkpoint_every: int = (
+        0  #: save the actor every this many robot-steps (checkpoints/policy_<steps>.mappo; 0: never)
+    )
 
     def __post_init__(self) -> None:
         if self.task not in task_ids(latest_only=False):
@@ -89,10 +94,10 @@ class MappoConfig:
         if self.backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
         ints = ("seed", "total_timesteps", "num_envs", "rollout_steps", "epochs", "minibatch_size", "hidden", "depth",
-                "norm_steps", "torch_threads")  # fmt: skip
+                "norm_steps", "torch_threads", "checkpoint_every")  # fmt: skip
         for k in ints:
             v = getattr(self, k)
-            lo = 0 if k == "seed" else 1
+            lo = 0 if k in ("seed", "checkpoint_every") else 1
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise ValueError(f"{k} must be an integer >= {lo}, got {v!r}")
         pos = ("time_budget_s", "learning_rate", "clip_epsilon", "max_grad_norm", "reward_scale", "init_scale")
@@ -326,6 +331,7 @@ def train(cfg: MappoConfig) -> Path:
                           batch_size=cfg.minibatch_size)  # fmt: skip
     t0 = time.time()
     frames = episodes = 0
+    next_checkpoint = cfg.checkpoint_every
     stopped_by_time = False
     with (run / "progress.csv").open("w", newline="") as f:
         out = csv.writer(f)
@@ -366,6 +372,10 @@ def train(cfg: MappoConfig) -> Path:
             if time.time() - t0 > cfg.time_budget_s:
                 stopped_by_time = frames < frames_total
                 break
+            if cfg.checkpoint_every and frames * n >= next_checkpoint and frames < frames_total:
+                (run / "checkpoints").mkdir(exist_ok=True)
+                _save_policy(run / "checkpoints" / f"policy_{frames * n}{POLICY_SUFFIX}", actor, cfg, task, low, high)
+                next_checkpoint = (frames * n // cfg.checkpoint_every + 1) * cfg.checkpoint_every
     collector.shutdown()
     wall = time.time() - t0
     _save_policy(run / f"policy{POLICY_SUFFIX}", actor, cfg, task, low, high)

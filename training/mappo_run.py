@@ -11,8 +11,9 @@ Field mapping: ``num_envs`` → ``num_envs``, ``n_steps`` → ``rollout_steps`` 
 update), ``n_epochs`` → ``epochs``, ``batch_size`` → ``minibatch_size`` (environment-steps, each with every
 robot), ``net_arch`` → ``hidden`` × ``depth`` (equal widths only), ``clip_range`` → ``clip_epsilon``,
 ``ent_coef`` → ``entropy_coef``; ``learning_rate``, ``gamma``, ``gae_lambda``, ``seed``, ``total_timesteps``,
-``time_budget_s``, ``torch_threads``, ``progress`` as they are. The options of the stable-baselines3 learners
-only (residual mode, gSDE, VecNormalize, checkpoints, SAC's) are refused by :class:`TrainConfig`.
+``time_budget_s``, ``torch_threads``, ``progress``, ``checkpoint_every`` as they are (checkpoints are
+``checkpoints/policy_<robot-steps>.mappo``). The options of the stable-baselines3 learners only (residual
+mode, gSDE, VecNormalize's, SAC's) are refused by :class:`TrainConfig`.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def mappo_config(cfg: TrainConfig):  # noqa: ANN201 — MappoConfig (torchrl is 
         out=cfg.out_dir, name=cfg.name, num_envs=cfg.num_envs, rollout_steps=cfg.n_steps, epochs=cfg.n_epochs,
         minibatch_size=cfg.batch_size, learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
         clip_epsilon=cfg.clip_range, entropy_coef=cfg.ent_coef, hidden=cfg.net_arch[0], depth=len(cfg.net_arch),
-        torch_threads=cfg.torch_threads, progress=cfg.progress,
+        torch_threads=cfg.torch_threads, progress=cfg.progress, checkpoint_every=cfg.checkpoint_every,
     )  # fmt: skip
 
 
@@ -49,9 +50,11 @@ def train_mappo_run(cfg: TrainConfig) -> Path:
     if cfg.finished(MAPPO_MODEL):
         return run
     mcfg = mappo_config(cfg)  # validated before any folder is made
-    if run.is_dir():  # an interrupted run: start it again (MAPPO keeps no checkpoints to resume from)
+    if run.is_dir():  # an interrupted run: start it again (its checkpoints are actors only, no state to resume)
         for f in ("progress.csv", "summary.json", MAPPO_MODEL):
             (run / f).unlink(missing_ok=True)
+        for f in (run / "checkpoints").glob(f"policy_*{POLICY_SUFFIX}"):
+            f.unlink()
     from .mappo import train as train_mappo
 
     train_mappo(mcfg)
