@@ -278,6 +278,8 @@ def _grid_measured() -> list[Cell]:
     cells += [Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 12_000_000, 600.0)]
     # MAPPO (TorchRL) as the acceptance grid has it: 10 minutes a seed
     cells += [Cell("paper-vel-50ms-v0", "mappo", tuple(range(5)), 20_000_000, 600.0)]
+    # IPPO on the torque interface as the acceptance grid has it (its torque settings; 10 minutes a seed)
+    cells += [Cell("paper-torque-5ms-v0", "ippo", tuple(range(5)), 20_000_000, 600.0)]
     # over the best torque law of each task (`uncoupled-heading_velocity-tuned` on all three), seed by seed:
     # seeds 0-2 in one sitting, 3-4 in the next
     cells += [
