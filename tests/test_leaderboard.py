@@ -65,6 +65,16 @@ def test_cells_are_validated():
         assert grid(), name
 
 
+def test_the_acceptance_grid_is_part_of_the_measured_grid(tmp_path):
+    """Every training configuration of the acceptance grid is one of the measured grid's, so that the acceptance
+    grid run in the measured grid's folder reuses its runs (the same names and the same configurations)."""
+    measured = {cfg.name: cfg for c in lb.GRIDS["measured"]() for cfg in lb.trial_configs(c, tmp_path, "law")}
+    acceptance = [cfg for c in lb.GRIDS["acceptance"]() for cfg in lb.trial_configs(c, tmp_path, "law")]
+    assert len(acceptance) == 30  # 6 cells x 5 seeds
+    for cfg in acceptance:
+        assert measured.get(cfg.name) == cfg, cfg.name
+
+
 def test_exploration_is_scaled_per_interface():
     vel = lb.trial_configs(lb.Cell(TASK, "ippo", (0, 1), 1000), lb.Path("/tmp/x"), "uncoupled")
     tq = lb.trial_configs(lb.Cell("paper-torque-5ms-v0", "ippo", (0,), 1000), lb.Path("/tmp/x"), "uncoupled")

@@ -109,8 +109,9 @@ LEARNERS: dict[str, Learner] = {
         },
         # exploration scaled to the plant: σ = 0.37 of the limits on both interfaces; on torques the noise is
         # held 50 ms (gSDE), since the plant integrates a torque twice and averages i.i.d. 5 ms draws away
-        # (docs/tasks.md, the probes). Torque tasks keep the earlier settings (`ippo_e5`): the new ones were
-        # probed on velocity commands only.
+        # (docs/tasks.md, the probes). Torque tasks keep the earlier settings (`ippo_e5`): probed on torques, the
+        # staggered short rollouts, the annealed learning rate and a held action all did worse
+        # (docs/leaderboard.md, "IPPO on torques every 5 ms").
         per_interface={
             "velocity": {"log_std_init": -1.0},
             "torque": {
@@ -231,8 +232,12 @@ def _grid_acceptance() -> list[Cell]:
         Cell("paper-torque-5ms-v0", "ippo", tuple(range(5)), m20, 600.0),
         Cell("paper-vel-50ms-v0", "mappo", tuple(range(5)), m20, 600.0),
     ]
+    # the residual learner starts at the law and its learning rate decays over its budget: 10 M robot-steps, in
+    # which its five seeds end within 1 mm of each other (docs/leaderboard.md); the wall-clock cap only guards
+    # against a hung trial. Every cell of this grid is a cell of `measured` with the same configurations, so
+    # the acceptance grid run in the measured grid's folder trains nothing again
     cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual_annealed", tuple(range(5)), m20, 600.0)
+        Cell(f"{s}-torque-5ms-v0", "residual_annealed", tuple(range(5)), 10_000_000, 2400.0)
         for s in ("mismatch", "noisy", "slippery")
     ]
     return cells
@@ -250,10 +255,11 @@ def _grid_full() -> list[Cell]:
 
 
 def _grid_measured() -> list[Cell]:
-    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in five sittings:
+    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in six sittings:
     IPPO on ``paper-vel-50ms`` at 5 seeds × 12 M robot-steps within 10 minutes a seed, and its earlier settings
     (``ippo_e5``) at 5 seeds × 3 M; MAPPO there at 5 seeds × 10 minutes; residual PPO with an annealed learning
-    rate over the task's best torque law on ``noisy``, ``mismatch`` and ``slippery`` (5 seeds × 10 M); the
+    rate over the task's best torque law on ``noisy``, ``mismatch`` and ``slippery`` (5 seeds × 10 M); IPPO on
+    ``paper-torque-5ms`` at 5 seeds × 10 minutes (the sixth sitting); the
     same learner and its constant-rate predecessor over ``uncoupled-heading_velocity-default``, the best law
     before the ``tuned`` gains existed (5 / 4 / 2 seeds for the constant rate, 5 for the annealed); ``ippo_e5``
     on the procedural task at 2 seeds × 1.5 M."""
@@ -290,7 +296,7 @@ def _grid_measured() -> list[Cell]:
     return cells
 
 
-#: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about seven hours
+#: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about eight hours
 #: on two cores), ``acceptance`` (the rows the benchmark's goals are judged on: 5 seeds, 10 minutes a seed),
 #: ``full`` (every task × every learner that fits it)
 GRIDS: dict[str, Any] = {
