@@ -211,9 +211,12 @@ def test_smoke_grid_end_to_end_through_ray(tmp_path):
     assert ippo["n_seeds"] == 2 and ippo["robot_steps"] > 0 and ippo["n_episodes"] == 2
     me = json.loads((out / "marl_eval.json").read_text())
     assert set(me["sync_formation"]["paper-vel-50ms-v0"]["ippo"]) == {"run_0", "run_1"}
-    # resumed: nothing is trained or evaluated again, the same table comes out
+    # resumed: nothing is trained or evaluated again, the same table comes out — also when the folder's
+    # references hold a task of another grid (a folder shared by grids): the tables hold this grid's tasks only
+    stored = json.loads((out / "analytic_references.json").read_text())
+    (out / "analytic_references.json").write_text(json.dumps({**stored, "other-task-v0": stored[TASK]}))
     again = lb.run_leaderboard(lb.GRIDS["smoke"](), out, num_cpus=2, max_episodes=2, variants=quick)
-    assert again == rows
+    assert again == rows and {r["task"] for r in again} == {TASK}
     refs = json.loads((out / "analytic_references.json").read_text())[TASK]
     assert refs["candidates"] == ["zero", "synchronous", "uncoupled", "velocity_tracking", *quick]
 

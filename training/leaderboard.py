@@ -235,7 +235,8 @@ def run_leaderboard(
             cache.write_text(json.dumps(res))
         res["learner"], res["run_dir"] = c.learner, str(cfg.run_dir)  # where the run is now (a folder may move)
         learned.setdefault((c.task, c.label), []).append(res)
-    return write_outputs(out, refs, learned)
+    # the tables hold this grid's tasks only (the references file of a shared folder may hold more)
+    return write_outputs(out, {tid: refs[tid] for tid in dict.fromkeys(c.task for c in cells)}, learned)
 
 
 def main(argv: list[str] | None = None) -> None:
