@@ -1,5 +1,6 @@
 """Residual RL: the residual wrapper, the trainer (smoke runs) and trained-model evaluation."""
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -374,6 +375,31 @@ def test_train_sync_weight_changes_only_the_training_rewards_sync_term(task):
             TrainConfig(train_sync_weight=bad)
     with pytest.raises(ValueError, match="learning_rate_schedule"):
         TrainConfig(learning_rate_schedule="cosine")
+
+
+def test_train_reward_scale_changes_only_the_training_rewards_scales():
+    from sync_formation_env.tasks import make_task
+    from training.train import make_training_env
+
+    task = "paper-vel-50ms-v0"
+    venv = make_training_env(TrainConfig(task=task, mode="scratch", num_envs=2, train_reward_scale=0.1, progress=False))
+    got, want = venv.venv.batched_env.config.reward, make_task(task).config.reward
+    assert (got.position_scale, got.sync_scale) == (0.1, 0.1) and want.position_scale == 0.5
+    assert (got.position, got.sync, got.far_field, got.kind) == (want.position, want.sync, want.far_field, want.kind)
+    venv.close()
+    both = TrainConfig(task=task, mode="scratch", train_reward_scale=0.2, train_sync_weight=1.0)
+    assert TrainConfig.from_json(both.to_json()) == both
+    venv = make_training_env(dataclasses.replace(both, num_envs=1, progress=False))
+    got = venv.venv.batched_env.config.reward
+    assert (got.position_scale, got.sync, got.position) == (0.2, 1.0, want.position)
+    venv.close()
+    for bad in (0.0, -1.0, math.nan, math.inf, True):
+        with pytest.raises(ValueError, match="train_reward_scale"):
+            TrainConfig(train_reward_scale=bad)
+    with pytest.raises(ValueError, match="needs a bounded reward"):  # a scenario's default reward is quadratic
+        make_training_env(TrainConfig(scenario="paper", num_envs=1, train_reward_scale=0.1, progress=False))
+    with pytest.raises(ValueError, match="does not take"):
+        TrainConfig(algo="mappo", task=task, mode="scratch", train_reward_scale=0.1)
 
 
 def test_linear_learning_rate_schedule_decays_to_zero_over_the_budget(tmp_path):

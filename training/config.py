@@ -70,6 +70,12 @@ class TrainConfig:
         "weight of the synchronisation term of the training reward, in place of the task's (none: the task's "
         "reward); a learner setting: evaluation and model selection use the task's metrics, not the reward",
     )
+    train_reward_scale: float | None = _f(
+        None,
+        "scale sigma [m] of both bounded terms of the training reward (position_scale and sync_scale), in place of "
+        "the task's 0.5 m (none: the task's); smaller is sharper near zero error; a learner setting like "
+        "train_sync_weight (bounded rewards only)",
+    )
     seed: int = _f(0, "seed of the network initialisation and of the training environments")
     total_timesteps: int = _f(2_000_000, "training budget in robot-steps (one slot = one robot of one environment)")
     time_budget_s: float = _f(math.inf, "stop after this many seconds of wall-clock (inf: no limit)")
@@ -156,6 +162,7 @@ class TrainConfig:
             raise ValueError(f"algo mappo needs equal hidden widths (e.g. --net-arch 64 64), got {self.net_arch!r}")
         unsupported = {"learning_rate_schedule": self.learning_rate_schedule != "constant",
                        "train_sync_weight": self.train_sync_weight is not None,
+                       "train_reward_scale": self.train_reward_scale is not None,
                        "train_episode_s": math.isfinite(self.train_episode_s),
                        "stagger_starts": self.stagger_starts,
                        "target_kl": math.isfinite(self.target_kl)}  # fmt: skip
@@ -176,6 +183,11 @@ class TrainConfig:
             isinstance(w, bool) or not isinstance(w, (int, float)) or not (math.isfinite(w) and w >= 0)
         ):
             raise ValueError(f"train_sync_weight must be a finite number >= 0 (or none), got {w!r}")
+        sc = self.train_reward_scale
+        if sc is not None and (
+            isinstance(sc, bool) or not isinstance(sc, (int, float)) or not (math.isfinite(sc) and sc > 0)
+        ):
+            raise ValueError(f"train_reward_scale must be a finite number > 0 (or none), got {sc!r}")
         if self.num_envs > TRAIN_SEED_STRIDE:
             raise ValueError(
                 f"num_envs must be <= {TRAIN_SEED_STRIDE} (each training seed owns {TRAIN_SEED_STRIDE} environment "
@@ -269,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument(flag, type=int, nargs="+", default=default, help=help_)
         elif f.name == "algo":
             p.add_argument(flag, choices=ALGOS, default=default, help=help_)
-        elif f.name in ("log_std_init", "train_sync_weight"):
+        elif f.name in ("log_std_init", "train_sync_weight", "train_reward_scale"):
             p.add_argument(flag, type=float, default=None, help=help_)
         elif f.name == "learning_rate_schedule":
             p.add_argument(flag, choices=LR_SCHEDULES, default=default, help=help_)

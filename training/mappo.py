@@ -84,9 +84,7 @@ class MappoConfig:
     norm_steps: int = 200  #: control steps of random actions used to measure the input normalisation
     torch_threads: int = 1  #: torch intra-op threads
     progress: bool = True  #: print a progress line after every update
-    checkpoint_every: int = (
-        0  #: save the actor every this many robot-steps (checkpoints/policy_<steps>.mappo; 0: never)
-    )
+    checkpoint_every: int = 0  #: save the actor every this many robot-steps in checkpoints/ (0: never)
 
     def __post_init__(self) -> None:
         if self.task not in task_ids(latest_only=False):

@@ -79,9 +79,16 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
 
     task = make_task(cfg.task) if cfg.task else None
     scenario: Any = cfg.scenario
-    if cfg.train_sync_weight is not None:  # the learner's own reward weight: the task's override mechanism
+    change: dict[str, Any] = {}  # the learner's own reward settings, through the task's override mechanism
+    if cfg.train_sync_weight is not None:
+        change["sync"] = float(cfg.train_sync_weight)
+    if cfg.train_reward_scale is not None:
+        change["position_scale"] = change["sync_scale"] = float(cfg.train_reward_scale)
+    if change:
         base = task.config if task else make_config(cfg.scenario)
-        reward = dataclasses.replace(base.reward, sync=float(cfg.train_sync_weight))
+        if cfg.train_reward_scale is not None and base.reward.kind != "bounded":
+            raise ValueError(f"train_reward_scale needs a bounded reward; this one is {base.reward.kind!r}")
+        reward = dataclasses.replace(base.reward, **change)
         task = make_task(cfg.task, reward=reward) if task else None
         scenario = dataclasses.replace(base, reward=reward)
     cut: dict[str, Any] = {}
