@@ -22,6 +22,7 @@ nav:
   - API reference: api.md
   - Results:
       - Leaderboard table: results/leaderboard.md
+      - Acceptance grid table: results/acceptance/leaderboard.md
       - "Residual experiment (a)": results/residual_experiment.md
       - "Residual experiment (b), held 10 steps": results/residual_experiment_hold10.md
       - "Residual experiment (c), held 10 steps, 20 M": results/residual_experiment_hold10_20M.md

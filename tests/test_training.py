@@ -402,6 +402,27 @@ def test_train_reward_scale_changes_only_the_training_rewards_scales():
         TrainConfig(algo="mappo", task=task, mode="scratch", train_reward_scale=0.1)
 
 
+def test_train_far_field_changes_only_the_training_rewards_far_field_weight():
+    from sync_formation_env.tasks import make_task
+    from training.train import make_training_env
+
+    task = "paper-vel-50ms-v0"
+    venv = make_training_env(TrainConfig(task=task, mode="scratch", num_envs=2, train_far_field=10.0, progress=False))
+    got, want = venv.venv.batched_env.config.reward, make_task(task).config.reward
+    assert got.far_field == 10.0 and want.far_field == 1.0
+    assert (got.position, got.sync, got.position_scale, got.kind) == (
+        want.position, want.sync, want.position_scale, want.kind
+    )  # fmt: skip
+    venv.close()
+    for bad in (-1.0, math.nan, math.inf, True):
+        with pytest.raises(ValueError, match="train_far_field"):
+            TrainConfig(train_far_field=bad)
+    with pytest.raises(ValueError, match="train_far_field needs a bounded reward"):
+        make_training_env(TrainConfig(scenario="paper", num_envs=1, train_far_field=2.0, progress=False))
+    with pytest.raises(ValueError, match="does not take"):
+        TrainConfig(algo="mappo", task=task, mode="scratch", train_far_field=2.0)
+
+
 def test_linear_learning_rate_schedule_decays_to_zero_over_the_budget(tmp_path):
     from stable_baselines3 import PPO
 

@@ -76,6 +76,12 @@ class TrainConfig:
         "the task's 0.5 m (none: the task's); smaller is sharper near zero error; a learner setting like "
         "train_sync_weight (bounded rewards only)",
     )
+    train_far_field: float | None = _f(
+        None,
+        "weight of the linear far-field part of both bounded terms of the training reward, in place of the task's 1 "
+        "(none: the task's); its slope is the same at every error, so a larger weight pays for settling to the "
+        "last centimetre as much as for the start-up (bounded rewards only)",
+    )
     seed: int = _f(0, "seed of the network initialisation and of the training environments")
     total_timesteps: int = _f(2_000_000, "training budget in robot-steps (one slot = one robot of one environment)")
     time_budget_s: float = _f(math.inf, "stop after this many seconds of wall-clock (inf: no limit)")
@@ -163,6 +169,7 @@ class TrainConfig:
         unsupported = {"learning_rate_schedule": self.learning_rate_schedule != "constant",
                        "train_sync_weight": self.train_sync_weight is not None,
                        "train_reward_scale": self.train_reward_scale is not None,
+                       "train_far_field": self.train_far_field is not None,
                        "train_episode_s": math.isfinite(self.train_episode_s),
                        "stagger_starts": self.stagger_starts,
                        "target_kl": math.isfinite(self.target_kl)}  # fmt: skip
@@ -188,6 +195,11 @@ class TrainConfig:
             isinstance(sc, bool) or not isinstance(sc, (int, float)) or not (math.isfinite(sc) and sc > 0)
         ):
             raise ValueError(f"train_reward_scale must be a finite number > 0 (or none), got {sc!r}")
+        ff = self.train_far_field
+        if ff is not None and (
+            isinstance(ff, bool) or not isinstance(ff, (int, float)) or not (math.isfinite(ff) and ff >= 0)
+        ):
+            raise ValueError(f"train_far_field must be a finite number >= 0 (or none), got {ff!r}")
         if self.num_envs > TRAIN_SEED_STRIDE:
             raise ValueError(
                 f"num_envs must be <= {TRAIN_SEED_STRIDE} (each training seed owns {TRAIN_SEED_STRIDE} environment "
@@ -281,7 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument(flag, type=int, nargs="+", default=default, help=help_)
         elif f.name == "algo":
             p.add_argument(flag, choices=ALGOS, default=default, help=help_)
-        elif f.name in ("log_std_init", "train_sync_weight", "train_reward_scale"):
+        elif f.name in ("log_std_init", "train_sync_weight", "train_reward_scale", "train_far_field"):
             p.add_argument(flag, type=float, default=None, help=help_)
         elif f.name == "learning_rate_schedule":
             p.add_argument(flag, choices=LR_SCHEDULES, default=default, help=help_)

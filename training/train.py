@@ -84,10 +84,13 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
         change["sync"] = float(cfg.train_sync_weight)
     if cfg.train_reward_scale is not None:
         change["position_scale"] = change["sync_scale"] = float(cfg.train_reward_scale)
+    if cfg.train_far_field is not None:
+        change["far_field"] = float(cfg.train_far_field)
     if change:
         base = task.config if task else make_config(cfg.scenario)
-        if cfg.train_reward_scale is not None and base.reward.kind != "bounded":
-            raise ValueError(f"train_reward_scale needs a bounded reward; this one is {base.reward.kind!r}")
+        for name in ("train_reward_scale", "train_far_field"):
+            if getattr(cfg, name) is not None and base.reward.kind != "bounded":
+                raise ValueError(f"{name} needs a bounded reward; this one is {base.reward.kind!r}")
         reward = dataclasses.replace(base.reward, **change)
         task = make_task(cfg.task, reward=reward) if task else None
         scenario = dataclasses.replace(base, reward=reward)
