@@ -20,8 +20,7 @@ Outputs under ``<out>/<name>/`` (``name`` defaults to ``mappo_<task>_s<seed>``):
 ``progress.csv`` (learning curve: robot-steps, wall-clock, the finished training episodes' mean errors and
 the losses), ``policy.mappo`` (the actor, loadable by ``evaluation.load_policy`` / ``evaluation.evaluate
 --policy`` / ``evaluation.task_eval``), ``summary.json`` (``robot_steps``, ``wall_s``, ...) and, with
-``--checkpoint-every``, ``checkpoints/policy_<robot-steps>.mappo`` (the actor as it was then; none after the
-last update, whose actor is ``policy.mappo``).
+``--checkpoint-every``, ``checkpoints/policy_<robot-steps>.mappo`` (earlier actors; the last is ``policy.mappo``).
 """
 
 from __future__ import annotations
@@ -281,6 +280,7 @@ def _save_policy(path: Path, actor: Any, cfg: MappoConfig, task: Task, low: np.n
         "arch": {"hidden": cfg.hidden, "depth": cfg.depth, "init_scale": cfg.init_scale},
         "actor": actor.state_dict(),
     }  # fmt: skip
+    path.parent.mkdir(exist_ok=True)
     torch.save(payload, path)
 
 
@@ -371,7 +371,6 @@ def train(cfg: MappoConfig) -> Path:
                 stopped_by_time = frames < frames_total
                 break
             if cfg.checkpoint_every and frames * n >= next_checkpoint and frames < frames_total:
-                (run / "checkpoints").mkdir(exist_ok=True)
                 _save_policy(run / "checkpoints" / f"policy_{frames * n}{POLICY_SUFFIX}", actor, cfg, task, low, high)
                 next_checkpoint = (frames * n // cfg.checkpoint_every + 1) * cfg.checkpoint_every
     collector.shutdown()
