@@ -397,7 +397,7 @@ def test_train_reward_scale_changes_only_the_training_rewards_scales():
         with pytest.raises(ValueError, match="train_reward_scale"):
             TrainConfig(train_reward_scale=bad)
     with pytest.raises(ValueError, match="needs a bounded reward"):  # a scenario's default reward is quadratic
-        make_training_env(TrainConfig(scenario="paper", num_envs=1, train_reward_scale=0.1, progress=False))
+        TrainConfig(scenario="paper", num_envs=1, train_reward_scale=0.1)
     with pytest.raises(ValueError, match="does not take"):
         TrainConfig(algo="mappo", task=task, mode="scratch", train_reward_scale=0.1)
 
@@ -418,7 +418,7 @@ def test_train_far_field_changes_only_the_training_rewards_far_field_weight():
         with pytest.raises(ValueError, match="train_far_field"):
             TrainConfig(train_far_field=bad)
     with pytest.raises(ValueError, match="train_far_field needs a bounded reward"):
-        make_training_env(TrainConfig(scenario="paper", num_envs=1, train_far_field=2.0, progress=False))
+        TrainConfig(scenario="paper", num_envs=1, train_far_field=2.0)
     with pytest.raises(ValueError, match="does not take"):
         TrainConfig(algo="mappo", task=task, mode="scratch", train_far_field=2.0)
 

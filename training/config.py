@@ -185,21 +185,18 @@ class TrainConfig:
             raise ValueError(
                 f"learning_rate_schedule must be one of {LR_SCHEDULES}, got {self.learning_rate_schedule!r}"
             )
-        w = self.train_sync_weight
-        if w is not None and (
-            isinstance(w, bool) or not isinstance(w, (int, float)) or not (math.isfinite(w) and w >= 0)
-        ):
-            raise ValueError(f"train_sync_weight must be a finite number >= 0 (or none), got {w!r}")
-        sc = self.train_reward_scale
-        if sc is not None and (
-            isinstance(sc, bool) or not isinstance(sc, (int, float)) or not (math.isfinite(sc) and sc > 0)
-        ):
-            raise ValueError(f"train_reward_scale must be a finite number > 0 (or none), got {sc!r}")
-        ff = self.train_far_field
-        if ff is not None and (
-            isinstance(ff, bool) or not isinstance(ff, (int, float)) or not (math.isfinite(ff) and ff >= 0)
-        ):
-            raise ValueError(f"train_far_field must be a finite number >= 0 (or none), got {ff!r}")
+        # the training reward's own settings: finite, >= 0 (the scale > 0); the scale and the far field are
+        # parameters of the bounded reward only
+        for name, positive in (("train_sync_weight", False), ("train_reward_scale", True), ("train_far_field", False)):
+            v = getattr(self, name)
+            if v is not None and (
+                isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0
+                or (positive and v == 0)
+            ):  # fmt: skip
+                raise ValueError(f"{name} must be a finite number {'>' if positive else '>='} 0 (or none), got {v!r}")
+        for name in ("train_reward_scale", "train_far_field"):
+            if getattr(self, name) is not None and self._reward_kind() != "bounded":
+                raise ValueError(f"{name} needs a bounded reward; this one is {self._reward_kind()!r}")
         if self.num_envs > TRAIN_SEED_STRIDE:
             raise ValueError(
                 f"num_envs must be <= {TRAIN_SEED_STRIDE} (each training seed owns {TRAIN_SEED_STRIDE} environment "
@@ -214,6 +211,13 @@ class TrainConfig:
         if not self.name:
             env_name = self.task or self.scenario
             object.__setattr__(self, "name", f"{self.algo}_{self.mode}_{env_name}_s{self.seed}")
+
+    def _reward_kind(self) -> str:
+        """The kind of the task's (or the scenario's) reward."""
+        from sync_formation_env.scenarios import make_config
+        from sync_formation_env.tasks import make_task
+
+        return (make_task(self.task).config if self.task else make_config(self.scenario)).reward.kind
 
     def _check_task(self) -> None:
         """The task id exists, and residual mode has a torque task under it."""

@@ -87,10 +87,7 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
     if cfg.train_far_field is not None:
         change["far_field"] = float(cfg.train_far_field)
     if change:
-        base = task.config if task else make_config(cfg.scenario)
-        for name in ("train_reward_scale", "train_far_field"):
-            if getattr(cfg, name) is not None and base.reward.kind != "bounded":
-                raise ValueError(f"{name} needs a bounded reward; this one is {base.reward.kind!r}")
+        base = task.config if task else make_config(cfg.scenario)  # the bounded kind is checked by TrainConfig
         reward = dataclasses.replace(base.reward, **change)
         task = make_task(cfg.task, reward=reward) if task else None
         scenario = dataclasses.replace(base, reward=reward)
