@@ -194,9 +194,9 @@ class TrainConfig:
                 or (positive and v == 0)
             ):  # fmt: skip
                 raise ValueError(f"{name} must be a finite number {'>' if positive else '>='} 0 (or none), got {v!r}")
-        for name in ("train_reward_scale", "train_far_field"):
-            if getattr(self, name) is not None and self._reward_kind() != "bounded":
-                raise ValueError(f"{name} needs a bounded reward; this one is {self._reward_kind()!r}")
+        bounded_only = [n for n in ("train_reward_scale", "train_far_field") if getattr(self, n) is not None]
+        if bounded_only and (kind := self._reward_kind()) != "bounded":
+            raise ValueError(f"{bounded_only[0]} needs a bounded reward; this one is {kind!r}")
         if self.num_envs > TRAIN_SEED_STRIDE:
             raise ValueError(
                 f"num_envs must be <= {TRAIN_SEED_STRIDE} (each training seed owns {TRAIN_SEED_STRIDE} environment "

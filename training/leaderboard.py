@@ -48,6 +48,7 @@ from sync_formation_env.tasks import make_task
 from .config import TrainConfig
 from .leaderboard_grids import GRIDS, LEARNERS, Cell, Learner
 from .leaderboard_report import ROW_METRICS, aggregate, markdown_table, marl_eval_json, plot_curves, write_outputs
+from .mappo_policy import POLICY_SUFFIX
 from .mappo_run import MAPPO_MODEL
 
 __all__ = [
@@ -113,17 +114,16 @@ def analytic_references(
 # --- learned runs --------------------------------------------------------------------------------
 def _candidates(run_dir: Path) -> list[tuple[int, Path, Path | None]]:
     """``(robot_steps, model, obs_rms)`` of the final model and every checkpoint of a run."""
-    summary = json.loads((run_dir / "summary.json").read_text())
+    steps = int(json.loads((run_dir / "summary.json").read_text())["timesteps"])
     ck = run_dir / "checkpoints"
-    if (run_dir / MAPPO_MODEL).is_file():  # a MAPPO run: its final actor and its checkpoints (actors, no stats)
-        out = [(int(summary["timesteps"]), run_dir / MAPPO_MODEL, None)]
-        out += [(int(m.stem.split("_")[1]), m, None) for m in ck.glob(f"policy_*{Path(MAPPO_MODEL).suffix}")]
-        return sorted(out, key=lambda c: c[0])
-    out = [(int(summary["timesteps"]), run_dir / "model.zip", run_dir / "obs_rms.npz")]
-    if ck.is_dir():
-        for m in sorted(ck.glob("model_*.zip")):
-            steps = int(m.stem.split("_")[1])
-            out.append((steps, m, ck / f"obs_rms_{steps}.npz"))
+    if (run_dir / MAPPO_MODEL).is_file():  # a MAPPO run: actors only (it normalises its inputs itself)
+        out = [(steps, run_dir / MAPPO_MODEL, None)]
+        out += [(int(m.stem.split("_")[1]), m, None) for m in ck.glob(f"policy_*{POLICY_SUFFIX}")]
+    else:  # stable-baselines3: each model with its VecNormalize statistics
+        out = [(steps, run_dir / "model.zip", run_dir / "obs_rms.npz")]
+        for m in ck.glob("model_*.zip"):
+            k = int(m.stem.split("_")[1])
+            out.append((k, m, ck / f"obs_rms_{k}.npz"))
     return sorted(out, key=lambda c: c[0])
 
 
@@ -132,7 +132,7 @@ def _evaluate_model(run_dir: Path, model: Path, rms: Path | None, task_id: str, 
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         shutil.copy(run_dir / "config.json", d / "config.json")
-        target = d / (MAPPO_MODEL if model.suffix == Path(MAPPO_MODEL).suffix else "model.zip")
+        target = d / (MAPPO_MODEL if model.suffix == POLICY_SUFFIX else "model.zip")
         shutil.copy(model, target)
         if rms is not None and rms.is_file():
             shutil.copy(rms, d / "obs_rms.npz")
