@@ -8,6 +8,9 @@ Named policies (:data:`POLICY_NAMES`):
 * ``zero`` — zero torques; ``random`` — uniform random actions;
 * ``velocity_tracking`` — an uncoupled look-ahead law that commands ``(v, ω)``, for tasks with the
   velocity interface (:mod:`baselines.velocity_law`);
+* ``synchronous-cascade`` — the synchronous law at the velocity level, tracked by the velocity
+  interface's inner wheel loop (:mod:`baselines.cascade`): wheel torques on a torque task, ``(v, ω)``
+  commands on a velocity task; ``uncoupled-cascade`` is its ablation (``β = 0``);
 * ``synchronous-<realisation>-<gains>`` and ``uncoupled-<realisation>-<gains>`` for every
   realisation in :data:`~baselines.synchronous.REALISATIONS` and gain preset in
   :data:`~baselines.gains.GAIN_PRESETS`, e.g. ``synchronous-heading-default`` (the paper's realisation,
@@ -31,7 +34,15 @@ from .gains import GAIN_PRESETS, SyncGains, gain_preset
 from .policy import Policy, RandomPolicy, ZeroPolicy
 from .synchronous import REALISATIONS, SynchronousController
 
-__all__ = ["POLICY_NAMES", "VELOCITY_POLICY_NAMES", "Policy", "SyncGains", "SynchronousController", "make_policy"]
+__all__ = [
+    "CASCADE_POLICY_NAMES",
+    "POLICY_NAMES",
+    "VELOCITY_POLICY_NAMES",
+    "Policy",
+    "SyncGains",
+    "SynchronousController",
+    "make_policy",
+]
 
 #: marks this package as the sync-formation-env one (:mod:`sync_formation_env.companions`)
 __distribution__ = "sync-formation-env"
@@ -42,8 +53,18 @@ DEFAULT_GAINS = "default"
 #: named policies that command ``(v, ω)`` (they need ``action_interface="velocity"``); the others command torques
 VELOCITY_POLICY_NAMES: tuple[str, ...] = ("velocity_tracking",)
 
-POLICY_NAMES: tuple[str, ...] = ("synchronous", "uncoupled", "zero", "random", *VELOCITY_POLICY_NAMES) + tuple(
-    f"{kind}-{real}-{gains}" for kind in ("synchronous", "uncoupled") for real in REALISATIONS for gains in GAIN_PRESETS
+#: the velocity-level cascade and its ablation (:mod:`baselines.cascade`; either interface)
+CASCADE_POLICY_NAMES: tuple[str, ...] = ("synchronous-cascade", "uncoupled-cascade")
+
+POLICY_NAMES: tuple[str, ...] = (
+    ("synchronous", "uncoupled", "zero", "random", *VELOCITY_POLICY_NAMES)
+    + tuple(
+        f"{kind}-{real}-{gains}"
+        for kind in ("synchronous", "uncoupled")
+        for real in REALISATIONS
+        for gains in GAIN_PRESETS
+    )
+    + CASCADE_POLICY_NAMES
 )
 
 
@@ -53,7 +74,8 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
     :param name: one of :data:`POLICY_NAMES`.
     :param config: the environment's settings (nominal robot parameters, control step, action units).
     :param kwargs: passed to the policy: for the controllers any :class:`SynchronousController`
-        keyword (``gains`` overrides the preset); for ``random`` the generator ``rng``.
+        keyword (``gains`` overrides the preset); for the cascade laws ``gains`` (a
+        :class:`~baselines.cascade.CascadeGains`); for ``random`` the generator ``rng``.
     :raises ValueError: unknown name.
     """
     if name == "zero":
@@ -62,6 +84,13 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
         from .velocity_law import VelocityTrackingPolicy
 
         return VelocityTrackingPolicy(config, **kwargs)
+    if name in CASCADE_POLICY_NAMES:
+        from .cascade import CascadeController, CascadeGains
+
+        gains = kwargs.pop("gains", None) or CascadeGains()
+        if kwargs:
+            raise ValueError(f"the cascade laws take only gains=, got {sorted(kwargs)}")
+        return CascadeController(config, gains.uncoupled() if name.startswith("uncoupled") else gains)
     if name == "random":
         rng = kwargs.pop("rng", None)
         if kwargs:

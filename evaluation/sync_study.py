@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from baselines import make_policy
+from baselines.cascade import CascadeGains
 from baselines.gains import gain_preset
 from sync_formation_env import EnvConfig, FormationRanges, formation_seeds, generate_formation, make_config
 from sync_formation_env._cli import DefaultsHelpFormatter
@@ -42,7 +43,7 @@ from .metrics import episode_metrics
 from .rollout import run_episodes
 
 __all__ = [
-    "CANDIDATES", "STUDY_RANGES", "Candidate", "study_formations", "run_study", "resummarise", "summary_markdown", "main",
+    "CANDIDATES", "STUDY_RANGES", "STUDY_SPLITS", "Candidate", "study_formations", "run_study", "resummarise", "summary_markdown", "main",
 ]  # fmt: skip
 
 #: the family judged on: N = 4 or 5, asymmetric angle sets, the other ranges at their defaults
@@ -91,19 +92,36 @@ CANDIDATES: dict[str, Candidate] = {
                            ("synchronous", _ref(0.1, 1.0)), ("uncoupled", _ff())),
     "reference-bounded": Candidate("reference-shift coupling ρ = 0.3 |c|, shift bounded by 5 cm·tanh",
                                    ("synchronous", _ref(0.3, 1.0, coupling_bound=0.05)), ("uncoupled", _ff())),
+    "cascade": Candidate("the velocity-level cascade (baselines.cascade), SPEC coupling β = 2 /s",
+                         ("synchronous-cascade", {"gains": CascadeGains(beta=2.0, k_ref=0.0)}), ("uncoupled-cascade", {})),
+    "cascade-reference": Candidate("the cascade, reference-shift coupling ρ = 0.5 |c| (synchronous-cascade)",
+                                   ("synchronous-cascade", {}), ("uncoupled-cascade", {})),
+    "cascade-reference-scheduled": Candidate(
+        "as cascade-reference; the ablation keeps the shift's own-gain part (σ = 0.5 |c|)",
+        ("synchronous-cascade", {}), ("uncoupled-cascade", {"gains": CascadeGains(k_self=0.5)})),
 }  # fmt: skip
 
 
-def study_formations(draws: int, ranges: FormationRanges = STUDY_RANGES) -> list[tuple[str, int | None, EnvConfig]]:
-    """``asymmetric`` and the first ``draws`` test-split formations: ``(name, formation seed, config)``.
+#: the formation-seed splits a study can draw from: ``test`` judges, ``train`` is for choosing gains
+STUDY_SPLITS = ("test", "train")
+
+
+def study_formations(
+    draws: int, ranges: FormationRanges = STUDY_RANGES, split: str = "test"
+) -> list[tuple[str, int | None, EnvConfig]]:
+    """``asymmetric`` and the first ``draws`` formations of ``split``: ``(name, formation seed, config)``.
 
     :param draws: number of procedural formations (>= 0).
     :param ranges: the ranges they are drawn from.
+    :param split: one of :data:`STUDY_SPLITS`: ``"test"`` (the study's judges) or ``"train"``
+        (other draws, to choose a candidate's gains on without looking at the judges).
     """
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 0:
         raise ValueError(f"draws must be an integer >= 0, got {draws!r}")
+    if split not in STUDY_SPLITS:
+        raise ValueError(f"split must be one of {STUDY_SPLITS}, got {split!r}")
     out: list[tuple[str, int | None, EnvConfig]] = [("asymmetric", None, make_config("asymmetric"))]
-    for seed in formation_seeds("test", draws) if draws else ():
+    for seed in formation_seeds(split, draws) if draws else ():
         out.append((f"draw-{seed}", seed, generate_formation(seed, ranges)))
     return out
 
@@ -169,6 +187,7 @@ def run_study(
     steps: int | None = None,
     startup_time: float = 1.0,
     progress: bool = True,
+    split: str = "test",
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run the study; returns ``(rows, summary)`` (see the module docstring).
 
@@ -178,6 +197,7 @@ def run_study(
     :param steps: cap on the steps per episode (default: the whole horizon).
     :param startup_time: ``t_s`` [s] of the after-start-up metrics.
     :param progress: print one line per formation to stderr.
+    :param split: the formation seeds drawn (:func:`study_formations`).
     """
     unknown = [c for c in candidates if c not in CANDIDATES]
     if unknown or not candidates:
@@ -185,7 +205,7 @@ def run_study(
     for tl in torque_limits:
         if not (tl > 0):
             raise ValueError(f"torque limits must be > 0 N·m (inf: unlimited), got {tl!r}")
-    forms = study_formations(draws)
+    forms = study_formations(draws, split=split)
     rows: list[dict[str, Any]] = []
     for fname, fseed, base in forms:
         for tl in torque_limits:
@@ -312,6 +332,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--torque-limit", nargs="+", default=["inf", "50"], help="τ_max [N·m] ('inf' = unlimited)")
     p.add_argument("--steps", type=int, default=None, help="cap the steps per episode (default: the whole horizon)")
     p.add_argument("--startup-time", type=float, default=1.0, help="t_s [s] of the after-start-up metrics")
+    p.add_argument("--split", choices=STUDY_SPLITS, default="test",
+                   help="formation seeds: 'test' (the judges) or 'train' (other draws, for choosing gains)")  # fmt: skip
     p.add_argument("--out", default="results/sync_study", help="output folder")
     p.add_argument("--no-progress", action="store_true", help="no progress lines")
     p.add_argument("--from-rows", default=None,
@@ -344,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
         if not (math.isfinite(args.startup_time) and args.startup_time >= 0):
             raise ValueError(f"--startup-time must be a finite number >= 0 s, got {args.startup_time}")
         rows, summary = run_study(args.candidates, args.draws, limits, args.steps, args.startup_time,
-                                  progress=not args.no_progress)  # fmt: skip
+                                  progress=not args.no_progress, split=args.split)  # fmt: skip
     except ValueError as exc:
         p.error(str(exc))
     return _write(Path(args.out), rows, summary)

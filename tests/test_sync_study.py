@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -10,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from baselines.cascade import CascadeController
 from evaluation.sync_study import CANDIDATES, STUDY_RANGES, _summarise, study_formations
 from sync_formation_env.procedural import is_symmetric
 
@@ -27,6 +29,17 @@ def test_study_formations_are_the_asymmetric_preset_and_asymmetric_test_draws():
         assert not is_symmetric(cfg.formation.phi, STUDY_RANGES.symmetry_tolerance)
     with pytest.raises(ValueError, match="draws"):
         study_formations(-1)
+
+
+def test_gains_are_chosen_on_other_draws_than_the_judges():
+    judges = {s for _, s, _ in study_formations(20)[1:]}
+    train = study_formations(10, split="train")
+    assert train[0][0] == "asymmetric" and len(train) == 11
+    assert not judges & {s for _, s, _ in train[1:]}
+    for _, _, cfg in train:
+        assert not is_symmetric(cfg.formation.phi, STUDY_RANGES.symmetry_tolerance)
+    with pytest.raises(ValueError, match="split"):
+        study_formations(2, split="validation")
 
 
 def _row(cand, form, tl, rs, ps, re, term=(0.0, 0.0)):
@@ -67,8 +80,16 @@ def test_every_candidate_pairs_a_law_with_its_zero_coupling_ablation():
     cfg = make_config("asymmetric")
     for cand in CANDIDATES.values():
         unc = make_policy(cand.uncoupled[0], cfg, **cand.uncoupled[1])
-        assert unc.gains.beta == (0.0, 0.0) and unc.gains.k_sync == (0.0, 0.0) and unc.gains.k_ref == 0.0
         coup = make_policy(cand.coupled[0], cfg, **cand.coupled[1])
+        assert type(coup) is type(unc)
+        if isinstance(coup, CascadeController):
+            g, u = coup.gains, unc.gains
+            assert u.beta == 0.0 and u.k_ref == 0.0 and (g.beta > 0 or g.k_ref > 0)
+            # the ablation is the same law, or keeps the reference shift's own-gain part (σ = ρ)
+            assert u.k_self in (g.k_self, g.k_self + g.k_ref)
+            assert dataclasses.replace(g, beta=0.0, k_ref=0.0, k_self=u.k_self) == u
+            continue
+        assert unc.gains.beta == (0.0, 0.0) and unc.gains.k_sync == (0.0, 0.0) and unc.gains.k_ref == 0.0
         assert max(coup.gains.beta) > 0 or coup.gains.k_ref > 0
         assert coup.realisation == unc.realisation and coup.steering_feedforward == unc.steering_feedforward
 
