@@ -10,7 +10,9 @@ Named policies (:data:`POLICY_NAMES`):
   velocity interface (:mod:`baselines.velocity_law`);
 * ``synchronous-cascade`` — the synchronous law at the velocity level, tracked by the velocity
   interface's inner wheel loop (:mod:`baselines.cascade`): wheel torques on a torque task, ``(v, ω)``
-  commands on a velocity task; ``uncoupled-cascade`` is its ablation (``β = 0``);
+  commands on a velocity task; ``uncoupled-cascade`` is its ablation (``β = 0``, ``ρ = 0``), and
+  ``uncoupled-cascade-scheduled`` the ablation that keeps the reference shift's own-gain part
+  (``σ = 0.5``: each robot's gain raised by ``1 + 0.5 |c_i|``, no neighbour information);
 * ``synchronous-<realisation>-<gains>`` and ``uncoupled-<realisation>-<gains>`` for every
   realisation in :data:`~baselines.synchronous.REALISATIONS` and gain preset in
   :data:`~baselines.gains.GAIN_PRESETS`, e.g. ``synchronous-heading-default`` (the paper's realisation,
@@ -54,7 +56,7 @@ DEFAULT_GAINS = "default"
 VELOCITY_POLICY_NAMES: tuple[str, ...] = ("velocity_tracking",)
 
 #: the velocity-level cascade and its ablation (:mod:`baselines.cascade`; either interface)
-CASCADE_POLICY_NAMES: tuple[str, ...] = ("synchronous-cascade", "uncoupled-cascade")
+CASCADE_POLICY_NAMES: tuple[str, ...] = ("synchronous-cascade", "uncoupled-cascade", "uncoupled-cascade-scheduled")
 
 POLICY_NAMES: tuple[str, ...] = (
     ("synchronous", "uncoupled", "zero", "random", *VELOCITY_POLICY_NAMES)
@@ -87,7 +89,7 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
     if name in CASCADE_POLICY_NAMES:
         from .cascade import CascadeController, CascadeGains
 
-        gains = kwargs.pop("gains", None) or CascadeGains()
+        gains = kwargs.pop("gains", None) or CascadeGains(k_self=0.5 if name.endswith("-scheduled") else 0.0)
         if kwargs:
             raise ValueError(f"the cascade laws take only gains=, got {sorted(kwargs)}")
         return CascadeController(config, gains.uncoupled() if name.startswith("uncoupled") else gains)

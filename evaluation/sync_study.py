@@ -98,7 +98,7 @@ CANDIDATES: dict[str, Candidate] = {
                                    ("synchronous-cascade", {}), ("uncoupled-cascade", {})),
     "cascade-reference-scheduled": Candidate(
         "as cascade-reference; the ablation keeps the shift's own-gain part (σ = 0.5 |c|)",
-        ("synchronous-cascade", {}), ("uncoupled-cascade", {"gains": CascadeGains(k_self=0.5)})),
+        ("synchronous-cascade", {}), ("uncoupled-cascade-scheduled", {})),
 }  # fmt: skip
 
 

@@ -47,6 +47,8 @@ def test_names_and_the_ablation():
     assert ablation.gains.lam == gains.lam and ablation.gains.k_self == 0.2  # the own-gain schedule stays
     default = make_policy("synchronous-cascade", cfg).gains
     assert (default.beta, default.k_ref, default.k_self) == (0.0, 0.5, 0.0)
+    scheduled = make_policy("uncoupled-cascade-scheduled", cfg).gains  # the shift's own-gain part alone
+    assert scheduled == CascadeGains(k_ref=0.0, k_self=default.k_ref)
     with pytest.raises(ValueError, match="only gains="):
         make_policy("synchronous-cascade", cfg, realisation="heading")
     with pytest.raises(ValueError, match="must be a CascadeGains"):
