@@ -99,6 +99,10 @@ def test_a_cell_with_its_own_base_law_is_its_own_row_and_run():
         c_own.base_policy == law and c_best.base_policy == "uncoupled-heading-default"
     )  # its own, not the task's best
     assert c_own.run_dir != c_best.run_dir and law in c_own.name
+    # a run over the task's best law carries that law too: when the best law changes, so does the run
+    assert c_best.name == f"residual_{task}_uncoupled-heading-default_s0"
+    [c_same] = lb.trial_configs(best, lb.Path("/tmp/x"), law)
+    assert c_same == c_own  # the best law named or chosen: one run
     with pytest.raises(ValueError, match="unknown base law"):
         lb.Cell(task, "residual", (0,), 1000, base="velocity_tracking")
     with pytest.raises(ValueError, match="residual learners"):

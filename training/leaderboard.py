@@ -70,8 +70,9 @@ def _laws_for(task_id: str) -> list[str]:
 
 
 def analytic_candidates(task_id: str, variants: Sequence[str] | None = None) -> list[str]:
-    """Every named analytic law that may be a task's best: the shown laws and each realisation × gain
-    variant of the synchronous and uncoupled laws (``baselines.POLICY_NAMES``, without ``random``).
+    """Every named analytic law that may be a task's best: the shown laws, each realisation × gain
+    variant of the synchronous and uncoupled laws and the velocity-level cascade laws
+    (``baselines.POLICY_NAMES``, without ``random``).
 
     :param variants: only these variants beside the shown laws (``None``: every one), e.g. for a quick run.
     """
@@ -173,7 +174,7 @@ def trial_configs(cell: Cell, out_dir: Path, base_policy: str) -> list[TrainConf
             total_timesteps=cell.robot_steps,
             time_budget_s=cell.time_budget_s,
             out_dir=str(out_dir / "runs"),
-            name=cell.trial_name(s),
+            name=cell.trial_name(s, base_policy),
             checkpoint_every=every,
             log_every=max(min(every // 4, 50_000), 1),
             progress=False,

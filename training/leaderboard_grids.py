@@ -185,8 +185,8 @@ class Cell:
     :param time_budget_s: wall-clock cap per seed [s] (``inf``: none).
     :param base: a residual learner's base law, a torque law of ``baselines.POLICY_NAMES`` (``None``: the
         task's best torque law, chosen on validation when the grid runs). A cell with its own base is its
-        own row (:attr:`label`) and its runs carry the base in their names, so rows over different bases
-        never share a run.
+        own row (:attr:`label`); every residual run carries its base in its name (:meth:`trial_name`), so
+        rows over different bases never share a run.
     """
 
     task: str
@@ -217,10 +217,17 @@ class Cell:
         """The row's policy name: the learner's, with ``over <base>`` when the cell names its base."""
         return self.learner if self.base is None else f"{self.learner} over {self.base}"
 
-    def trial_name(self, seed: int) -> str:
-        """The run name of training seed ``seed`` (the base law in it when the cell names one)."""
-        base = "" if self.base is None else f"_{self.base}"
-        return f"{self.learner}_{self.task}{base}_s{seed}"
+    def trial_name(self, seed: int, best_torque: str | None = None) -> str:
+        """The run name of training seed ``seed``. A residual run carries its base law in its name — the
+        cell's own, else ``best_torque`` (the task's best torque law when the grid runs) — so that a run over
+        one law is never taken for a run over another when the best law changes."""
+        base = self.base or best_torque
+        resid = LEARNERS[self.learner].settings.get("mode") == "residual"
+        return f"{self.learner}_{self.task}{f'_{base}' if resid and base else ''}_s{seed}"
+
+
+#: the tuned uncoupled law: the best torque law of every residual task before the cascade laws existed
+TUNED = "uncoupled-heading_velocity-tuned"
 
 
 def _grid_acceptance() -> list[Cell]:
@@ -236,8 +243,11 @@ def _grid_acceptance() -> list[Cell]:
     # which its five seeds end within 1 mm of each other (docs/leaderboard.md); the wall-clock cap only guards
     # against a hung trial. Every cell of this grid is a cell of `measured` with the same configurations, so
     # the acceptance grid run in the measured grid's folder trains nothing again
+    # Their base is the law they were trained over, `uncoupled-heading_velocity-tuned`, the best torque law of
+    # all three tasks until the cascade laws joined the references; the rows still compare with each task's
+    # best law, and the residual learner over the new best laws is not run yet (docs/leaderboard.md).
     cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual_annealed", tuple(range(5)), 10_000_000, 2400.0)
+        Cell(f"{s}-torque-5ms-v0", "residual_annealed", tuple(range(5)), 10_000_000, 2400.0, base=TUNED)
         for s in ("mismatch", "noisy", "slippery")
     ]
     return cells
@@ -286,10 +296,10 @@ def _grid_measured() -> list[Cell]:
     cells += [Cell("paper-vel-50ms-v0", "mappo", tuple(range(5)), 20_000_000, 600.0)]
     # IPPO on the torque interface as the acceptance grid has it (its torque settings; 10 minutes a seed)
     cells += [Cell("paper-torque-5ms-v0", "ippo", tuple(range(5)), 20_000_000, 600.0)]
-    # over the best torque law of each task (`uncoupled-heading_velocity-tuned` on all three), seed by seed:
-    # seeds 0-2 in one sitting, 3-4 in the next
+    # over `uncoupled-heading_velocity-tuned`, the best torque law of each task when they ran (before the cascade
+    # laws), seed by seed: seeds 0-2 in one sitting, 3-4 in the next
     cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0)
+        Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0, base=TUNED)
         for k in range(5)
         for s in ("noisy", "mismatch", "slippery")
     ]
