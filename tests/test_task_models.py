@@ -54,6 +54,7 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
         "residual_annealed_over_tuned_noisy_5ms",
         "residual_annealed_over_tuned_mismatch_5ms",
         "residual_annealed_over_tuned_slippery_5ms",
+        "residual_annealed_over_cascade_noisy_5ms",
     ],
 )
 def test_a_shipped_leaderboard_model_reproduces_its_recorded_validation_error(name):

@@ -265,11 +265,12 @@ def _grid_full() -> list[Cell]:
 
 
 def _grid_measured() -> list[Cell]:
-    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in six sittings:
+    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in seven sittings:
     IPPO on ``paper-vel-50ms`` at 5 seeds × 12 M robot-steps within 10 minutes a seed, and its earlier settings
     (``ippo_e5``) at 5 seeds × 3 M; MAPPO there at 5 seeds × 10 minutes; residual PPO with an annealed learning
     rate over the task's best torque law on ``noisy``, ``mismatch`` and ``slippery`` (5 seeds × 10 M); IPPO on
-    ``paper-torque-5ms`` at 5 seeds × 10 minutes (the sixth sitting); the
+    ``paper-torque-5ms`` at 5 seeds × 10 minutes (the sixth sitting); residual PPO over the best law since the
+    cascade laws joined, on ``noisy`` and ``mismatch`` at 3 seeds × 10 M (the seventh); the
     same learner and its constant-rate predecessor over ``uncoupled-heading_velocity-default``, the best law
     before the ``tuned`` gains existed (5 / 4 / 2 seeds for the constant rate, 5 for the annealed); ``ippo_e5``
     on the procedural task at 2 seeds × 1.5 M."""
@@ -302,6 +303,11 @@ def _grid_measured() -> list[Cell]:
         Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0, base=TUNED)
         for k in range(5)
         for s in ("noisy", "mismatch", "slippery")
+    ]
+    # over the task's best torque law since the cascade laws joined (`uncoupled-cascade-scheduled` on `noisy` and
+    # `mismatch`; on `slippery` the best is still the tuned law, whose runs are above): 3 seeds, the seventh sitting
+    cells += [
+        Cell(f"{s}-torque-5ms-v0", "residual_annealed", (0, 1, 2), 10_000_000, 2400.0) for s in ("noisy", "mismatch")
     ]
     return cells
 
