@@ -51,14 +51,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sync_formation_env._validate import check_positive
+from sync_formation_env._validate import check_nonneg, check_positive
 from sync_formation_env.config import EnvConfig, is_normalised
 from sync_formation_env.dynamics import OMEGA, V
 from sync_formation_env.observation import OBS_INDEX
 from sync_formation_env.velocity import velocity_loop_torque
 
 from .policy import action_bounds, check_obs, reset_ids
-from .synchronous import WorldObs
+from .synchronous import WorldObs, reverse_flags
 
 __all__ = ["CascadeGains", "CascadeController"]
 
@@ -99,9 +99,7 @@ class CascadeGains:
         if isinstance(h, bool) or not (isinstance(h, (int, float)) and 0 <= h < math.pi / 2):
             raise ValueError(f"CascadeGains.reverse_hysteresis must be in [0, pi/2) rad, got {h!r}")
         for name in ("beta", "integral_leak", "k_ref", "k_self", "k_ref_power"):
-            val = getattr(self, name)
-            if isinstance(val, bool) or not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0):
-                raise ValueError(f"CascadeGains.{name} must be a finite number >= 0, got {val!r}")
+            check_nonneg(f"CascadeGains.{name}", getattr(self, name))
 
     def uncoupled(self) -> CascadeGains:
         """The same gains with the coupling terms at zero (``β = 0``, ``ρ = 0``; the own-gain schedule ``σ`` stays)."""
@@ -166,8 +164,7 @@ class CascadeController:
         vel = (w.c * w.qd_dot + w.c_dot * e + g.beta * d_sync + g.lam * big_e) / w.c
         fwd = vel[..., 0] * w.cos + vel[..., 1] * w.sin
         off = np.arctan2(-vel[..., 0] * w.sin + vel[..., 1] * w.cos, fwd)  # direction of w from the heading
-        half, hyst = 0.5 * np.pi, g.reverse_hysteresis
-        self.backwards = np.where(self.backwards, np.abs(off) > half - hyst, np.abs(off) > half + hyst)
+        self.backwards = reverse_flags(self.backwards, np.abs(off), g.reverse_hysteresis)
         off = np.where(self.backwards, off - np.copysign(np.pi, off), off)  # the back faces w
         s2 = np.sum(vel * vel, axis=-1)
         turn = g.k_theta * off * s2 / (s2 + g.velocity_hold**2)

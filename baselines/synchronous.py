@@ -87,7 +87,7 @@ from .gains import SyncGains
 from .policy import action_bounds, check_obs, reset_ids
 
 __all__ = ["SynchronousController", "ControllerSettings", "REALISATIONS", "SATURATIONS", "WorldObs",
-           "forward_acceleration", "world_obs"]  # fmt: skip
+           "forward_acceleration", "reverse_flags", "world_obs"]  # fmt: skip
 
 _I = OBS_INDEX
 _BODY_PAIRS = ("e_fwd", "e_dot_fwd", "qd_dot_fwd", "qd_ddot_fwd")  # consecutive (fwd, lat) pairs
@@ -95,6 +95,18 @@ _BODY_PAIRS = ("e_fwd", "e_dot_fwd", "qd_dot_fwd", "qd_ddot_fwd")  # consecutive
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def reverse_flags(backwards: np.ndarray, off: np.ndarray, hysteresis: float) -> np.ndarray:
+    """Which robots drive backwards, ``(B, N)``: a robot switches to reverse when the direction it should move
+    in is more than ``π/2 + hysteresis`` from its heading, and back when it is less than ``π/2 − hysteresis``.
+
+    :param backwards: the current flags ``(B, N)``.
+    :param off: ``|angle|`` [rad] from the heading to the wanted direction, in ``[0, π]``, ``(B, N)``.
+    :param hysteresis: [rad], in ``[0, π/2)``.
+    """
+    half = 0.5 * np.pi
+    return np.where(backwards, off > half - hysteresis, off > half + hysteresis)
 
 
 def forward_acceleration(
@@ -306,9 +318,7 @@ class SynchronousController:
         """``θ^d`` from a bearing: the bearing itself, or the bearing + π while driving backwards."""
         if not self.reverse:
             return bearing
-        off = np.abs(_wrap(bearing - theta))
-        half, h = 0.5 * np.pi, self.reverse_hysteresis
-        self.backwards = np.where(self.backwards, off > half - h, off > half + h)
+        self.backwards = reverse_flags(self.backwards, np.abs(_wrap(bearing - theta)), self.reverse_hysteresis)
         return np.where(self.backwards, bearing + np.pi, bearing)
 
     def _heading(self, w: WorldObs, a: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
