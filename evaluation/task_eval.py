@@ -2,8 +2,12 @@
 
 The analytic torque laws (``synchronous``, ``uncoupled``, ``zero``, ...) run on the task's
 :meth:`~sync_formation_env.tasks.Task.reference_config` — torque actions every 5 ms, the same physics,
-reset noise and seeds — and velocity laws (``velocity_tracking``) and learned models on the task itself. The metrics (:mod:`evaluation.metrics`) are computed on the physical trajectory, so both are
-ranked on the same footing.
+reset noise and seeds — and velocity laws (``velocity_tracking``) and learned models on the task itself.
+The velocity-level cascade laws (``baselines.CASCADE_POLICY_NAMES``) command either interface: on a
+velocity task they run on the task itself, ``(v, ω)`` at the task's rate through its inner wheel loop, as
+they would be deployed on such a robot; on a torque task, on the reference (:func:`runs_on_reference`).
+The metrics (:mod:`evaluation.metrics`) are computed on the physical trajectory, so all are ranked on the
+same footing.
 
     python -m evaluation.task_eval --task paper-vel-50ms-v0 --policy uncoupled runs/x/model.zip --split validation
 """
@@ -18,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines import POLICY_NAMES, VELOCITY_POLICY_NAMES
+from baselines import CASCADE_POLICY_NAMES, POLICY_NAMES, VELOCITY_POLICY_NAMES
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.tasks import Task, make_task, task_ids
 
@@ -26,9 +30,17 @@ from .metrics import episode_metrics, summarise
 from .registry import load_policy
 from .rollout import run_episodes
 
-__all__ = ["SPLITS", "evaluate_on_task", "split_seeds", "main"]
+__all__ = ["SPLITS", "evaluate_on_task", "runs_on_reference", "split_seeds", "main"]
 
 SPLITS = ("validation", "test", "train_formations")
+
+
+def runs_on_reference(task: Task, policy: str) -> bool:
+    """Whether ``policy`` runs on ``task``'s 5 ms torque reference: a named torque law, or a cascade law on a
+    torque task. Velocity laws, cascade laws on a velocity task and model files run on the task itself."""
+    if policy not in POLICY_NAMES or policy in VELOCITY_POLICY_NAMES:
+        return False
+    return not (policy in CASCADE_POLICY_NAMES and task.config.action_interface == "velocity")
 
 
 def split_seeds(task: Task, split: str) -> tuple[int, ...]:
@@ -47,8 +59,7 @@ def evaluate_on_task(
         episode], "summary": {metric: {"mean", "ci95", "n"}}}``.
     """
     t = task if isinstance(task, Task) else make_task(task)
-    torque_law = policy in POLICY_NAMES and policy not in VELOCITY_POLICY_NAMES
-    pairs = t.episodes(split, reference=torque_law)
+    pairs = t.episodes(split, reference=runs_on_reference(t, policy))
     if max_episodes is not None:
         if isinstance(max_episodes, bool) or not isinstance(max_episodes, int) or max_episodes < 1:
             raise ValueError(f"max_episodes must be an integer >= 1, got {max_episodes!r}")

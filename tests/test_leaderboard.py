@@ -2,6 +2,7 @@
 one test evaluation, aggregation over training seeds, and the output files (marl-eval schema)."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +12,8 @@ pytest.importorskip("stable_baselines3")
 from training import leaderboard as lb  # noqa: E402
 from training.config import TrainConfig  # noqa: E402
 from training.train import train  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 TASK = "paper-vel-50ms-v0"
 
@@ -67,12 +70,22 @@ def test_cells_are_validated():
 
 def test_the_acceptance_grid_is_part_of_the_measured_grid(tmp_path):
     """Every training configuration of the acceptance grid is one of the measured grid's, so that the acceptance
-    grid run in the measured grid's folder reuses its runs (the same names and the same configurations)."""
-    measured = {cfg.name: cfg for c in lb.GRIDS["measured"]() for cfg in lb.trial_configs(c, tmp_path, "law")}
-    acceptance = [cfg for c in lb.GRIDS["acceptance"]() for cfg in lb.trial_configs(c, tmp_path, "law")]
+    grid run in the measured grid's folder reuses its runs (the same names and the same configurations). Each
+    cell is resolved with its task's best torque law as the shipped leaderboard has it, as the runner resolves
+    it with its references: the acceptance's residual cells follow the best law."""
+    rows = json.loads((ROOT / "docs" / "results" / "leaderboard.json").read_text())
+    best = {r["task"]: r["best_analytic"] for r in rows}
+
+    def configs(grid):
+        return [cfg for c in lb.GRIDS[grid]() for cfg in lb.trial_configs(c, tmp_path, best[c.task])]
+
+    measured = {cfg.name: cfg for cfg in configs("measured")}
+    acceptance = configs("acceptance")
     assert len(acceptance) == 30  # 6 cells x 5 seeds
     for cfg in acceptance:
         assert measured.get(cfg.name) == cfg, cfg.name
+    residual = [cfg for cfg in acceptance if cfg.mode == "residual"]
+    assert len(residual) == 15 and all(cfg.base_policy == best[cfg.task] for cfg in residual)  # over the best law
 
 
 def test_exploration_is_scaled_per_interface():
@@ -175,6 +188,40 @@ def test_a_quick_run_may_choose_among_fewer_variants(capsys):
     assert exc.value.code == 2 and "unknown law variant" in capsys.readouterr().err
 
 
+def _fake_interface(res):
+    """A fake result with the interface the policy runs on (as evaluate_on_task reports it)."""
+    from evaluation.task_eval import runs_on_reference
+
+    on_ref = runs_on_reference(lb.make_task(res["task"]), res["policy"])
+    return {**res, "interface": "torque" if on_ref else "velocity", "control_dt": 0.005 if on_ref else 0.05}
+
+
+def test_the_best_torque_law_is_the_best_law_that_ran_on_torques(monkeypatch):
+    """On a velocity task the cascade laws command (v, ω) at the task's rate, so a cascade law can be the best
+    law there but never the best *torque* law (a residual learner's base)."""
+    val_err = {"zero": 1.4, "uncoupled-cascade-scheduled": 0.05, "uncoupled-heading_velocity-tuned": 0.07}
+
+    def fake(task, policy, split="validation", **kw):
+        return _fake_interface(_fake_result(val_err.get(policy, 0.3), policy=policy))
+
+    monkeypatch.setattr(lb, "evaluate_on_task", fake)
+    ref = lb.analytic_references(TASK)
+    assert ref["best"] == "uncoupled-cascade-scheduled" and ref["best_torque"] == "uncoupled-heading_velocity-tuned"
+    assert ref["validation"]["uncoupled-cascade-scheduled"]["interface"] == "velocity"
+
+
+def test_cascade_laws_run_at_the_task_rate_on_velocity_tasks():
+    from evaluation.task_eval import evaluate_on_task, runs_on_reference
+
+    vel, tq = lb.make_task(TASK), lb.make_task("paper-torque-5ms-v0")
+    assert runs_on_reference(vel, "uncoupled") and runs_on_reference(tq, "uncoupled")
+    assert not runs_on_reference(vel, "uncoupled-cascade-scheduled") and runs_on_reference(tq, "synchronous-cascade")
+    assert not runs_on_reference(vel, "velocity_tracking") and not runs_on_reference(vel, "runs/x/model.zip")
+    res = evaluate_on_task(TASK, "uncoupled-cascade-scheduled", "validation", max_episodes=1)
+    assert res["interface"] == "velocity" and res["control_dt"] == pytest.approx(0.05)
+    assert res["summary"]["rms_position_error"]["mean"] < 0.1  # the law tracks through the velocity interface
+
+
 def test_analytic_references_choose_on_validation(monkeypatch):
     calls = []
     variant = "uncoupled-heading_velocity-default"
@@ -184,7 +231,7 @@ def test_analytic_references_choose_on_validation(monkeypatch):
     def fake(task, policy, split="validation", **kw):
         calls.append((policy, split))
         err = (val_err if split == "validation" else test_err).get(policy, 0.3 if split == "validation" else 0.001)
-        return _fake_result(err, policy=policy)
+        return _fake_interface(_fake_result(err, policy=policy))
 
     monkeypatch.setattr(lb, "evaluate_on_task", fake)
     ref = lb.analytic_references(TASK)

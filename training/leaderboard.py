@@ -106,7 +106,7 @@ def analytic_references(
         return min(cands, key=lambda n: val[n]["summary"]["rms_position_error"]["mean"])
 
     best = best_of(list(val))
-    best_torque = best_of([n for n in val if n not in VELOCITY_POLICY_NAMES])
+    best_torque = best_of([n for n in val if val[n]["interface"] == "torque"])  # a residual task's base
     shown = list(dict.fromkeys([*_laws_for(task_id), best_torque, best]))
     test = {law: evaluate_on_task(task_id, law, "test", max_episodes=max_episodes) for law in shown}
     return {"best": best, "best_torque": best_torque, "candidates": list(val), "validation": val, "test": test}
