@@ -243,11 +243,10 @@ def _grid_acceptance() -> list[Cell]:
     # which its five seeds end within 1 mm of each other (docs/leaderboard.md); the wall-clock cap only guards
     # against a hung trial. Every cell of this grid is a cell of `measured` with the same configurations, so
     # the acceptance grid run in the measured grid's folder trains nothing again
-    # Their base is the law they were trained over, `uncoupled-heading_velocity-tuned`, the best torque law of
-    # all three tasks until the cascade laws joined the references; the rows still compare with each task's
-    # best law, and the residual learner over the new best laws is not run yet (docs/leaderboard.md).
+    # Their base is each task's best torque law (no `base`: the references decide), as the goal asks; a run's
+    # name carries its base, so a changed best law trains new runs rather than reusing those over another law.
     cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual_annealed", tuple(range(5)), 10_000_000, 2400.0, base=TUNED)
+        Cell(f"{s}-torque-5ms-v0", "residual_annealed", tuple(range(5)), 10_000_000, 2400.0)
         for s in ("mismatch", "noisy", "slippery")
     ]
     return cells
@@ -265,12 +264,12 @@ def _grid_full() -> list[Cell]:
 
 
 def _grid_measured() -> list[Cell]:
-    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in seven sittings:
+    """The grid whose numbers docs/leaderboard.md reports — what two shared cores allowed in eight sittings:
     IPPO on ``paper-vel-50ms`` at 5 seeds × 12 M robot-steps within 10 minutes a seed, and its earlier settings
     (``ippo_e5``) at 5 seeds × 3 M; MAPPO there at 5 seeds × 10 minutes; residual PPO with an annealed learning
     rate over the task's best torque law on ``noisy``, ``mismatch`` and ``slippery`` (5 seeds × 10 M); IPPO on
     ``paper-torque-5ms`` at 5 seeds × 10 minutes (the sixth sitting); residual PPO over the best law since the
-    cascade laws joined, on ``noisy`` and ``mismatch`` at 3 seeds × 10 M (the seventh); the
+    cascade laws joined, on ``noisy`` and ``mismatch`` at 5 seeds × 10 M (the seventh and eighth); the
     same learner and its constant-rate predecessor over ``uncoupled-heading_velocity-default``, the best law
     before the ``tuned`` gains existed (5 / 4 / 2 seeds for the constant rate, 5 for the annealed); ``ippo_e5``
     on the procedural task at 2 seeds × 1.5 M."""
@@ -305,9 +304,12 @@ def _grid_measured() -> list[Cell]:
         for s in ("noisy", "mismatch", "slippery")
     ]
     # over the task's best torque law since the cascade laws joined (`uncoupled-cascade-scheduled` on `noisy` and
-    # `mismatch`; on `slippery` the best is still the tuned law, whose runs are above): 3 seeds, the seventh sitting
+    # `mismatch`; on `slippery` the best is still the tuned law, whose runs are above): seeds 0-2 in the seventh
+    # sitting, 3-4 in the eighth
     cells += [
-        Cell(f"{s}-torque-5ms-v0", "residual_annealed", (0, 1, 2), 10_000_000, 2400.0) for s in ("noisy", "mismatch")
+        Cell(f"{s}-torque-5ms-v0", "residual_annealed", (k,), 10_000_000, 2400.0)
+        for k in range(5)
+        for s in ("noisy", "mismatch")
     ]
     return cells
 
