@@ -29,6 +29,7 @@ nav:
       - "Re-run of (b) through Tune": results/residual_experiment_hold10_tune_rerun.md
       - Shipped model on unseen seeds: results/shipped_model_unseen_seeds.md
       - Synchronisation study summary: results/sync_study/summary.md
+      - "Synchronisation study: neighbour weight, own gain held": results/sync_study_neighbour_weight/summary.md
 markdown_extensions:
   - tables
   - toc:
