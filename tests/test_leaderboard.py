@@ -71,8 +71,8 @@ def test_cells_are_validated():
 def test_the_acceptance_grid_is_part_of_the_measured_grid(tmp_path):
     """Every training configuration of the acceptance grid is one of the measured grid's, so that the acceptance
     grid run in the measured grid's folder reuses its runs (the same names and the same configurations). Each
-    cell is resolved with its task's best torque law as the shipped leaderboard has it, as the runner resolves
-    it with its references: the acceptance's residual cells follow the best law."""
+    cell is resolved with its task's best law as the shipped leaderboard has it (on the residual tasks, torque
+    tasks, the best torque law the runner resolves them with): the acceptance's residual cells follow it."""
     rows = json.loads((ROOT / "docs" / "results" / "leaderboard.json").read_text())
     best = {r["task"]: r["best_analytic"] for r in rows}
 

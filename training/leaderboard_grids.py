@@ -314,7 +314,7 @@ def _grid_measured() -> list[Cell]:
     return cells
 
 
-#: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about eight hours
+#: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about ten hours
 #: on two cores), ``acceptance`` (the rows the benchmark's goals are judged on: 5 seeds, 10 minutes a seed),
 #: ``full`` (every task × every learner that fits it)
 GRIDS: dict[str, Any] = {
