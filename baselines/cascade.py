@@ -57,8 +57,8 @@ from sync_formation_env.dynamics import OMEGA, V
 from sync_formation_env.observation import OBS_INDEX
 from sync_formation_env.velocity import velocity_loop_torque
 
-from .policy import action_bounds, check_obs, reset_ids
-from .synchronous import WorldObs, reverse_flags
+from .policy import action_bounds, check_obs
+from .synchronous import ControllerState, WorldObs, reverse_flags
 
 __all__ = ["CascadeGains", "CascadeController"]
 
@@ -106,7 +106,7 @@ class CascadeGains:
         return replace(self, beta=0.0, k_ref=0.0)
 
 
-class CascadeController:
+class CascadeController(ControllerState):
     """The velocity-level synchronous law with the inner wheel loop (module docstring), batched over ``(B, N)``.
 
     :param config: the environment settings: nominal robot, control step, velocity loop, torque limit, action units.
@@ -132,21 +132,7 @@ class CascadeController:
         else:
             self._low, self._high, self._unit = action_bounds(config)
             self._nominal = config.robot.broadcast(1, config.n_robots)
-        self.integral = np.zeros((0, self.n_robots, 2))  #: ∫ Δε dt, (B, N, 2) [m·s]
-        self.saturated = np.zeros((0, self.n_robots), dtype=bool)  #: last torque was cut, (B, N)
-        self.backwards = np.zeros((0, self.n_robots), dtype=bool)  #: driving in reverse, (B, N)
-
-    def reset(self, batch_size: int, env_ids: np.ndarray | None = None) -> None:
-        """Zero the integral of ``env_ids`` (all if ``None``); a new ``batch_size`` resets all."""
-        ids = reset_ids(batch_size, env_ids)
-        if self.integral.shape[0] != batch_size:
-            self.integral = np.zeros((batch_size, self.n_robots, 2))
-            self.saturated = np.zeros((batch_size, self.n_robots), dtype=bool)
-            self.backwards = np.zeros((batch_size, self.n_robots), dtype=bool)
-            return
-        self.integral[ids] = 0.0
-        self.saturated[ids] = False
-        self.backwards[ids] = False
+        self._allocate_state(0)
 
     def commands(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The outer layer: ``(v_c, ω_c)`` ``(B, N, 2)`` within the limits and ``Δε`` ``(B, N, 2)``, from float64

@@ -86,7 +86,7 @@ from .controller_settings import REALISATIONS, SATURATIONS, ControllerSettings
 from .gains import SyncGains
 from .policy import action_bounds, check_obs, reset_ids
 
-__all__ = ["SynchronousController", "ControllerSettings", "REALISATIONS", "SATURATIONS", "WorldObs",
+__all__ = ["SynchronousController", "ControllerSettings", "ControllerState", "REALISATIONS", "SATURATIONS", "WorldObs",
            "forward_acceleration", "reverse_flags", "world_obs"]  # fmt: skip
 
 _I = OBS_INDEX
@@ -164,7 +164,29 @@ def world_obs(obs: np.ndarray) -> WorldObs:
     return WorldObs(obs)
 
 
-class SynchronousController:
+class ControllerState:
+    """The state both controllers keep per robot, batched over ``(B, N)``: ``integral`` ∫ Δε dt ``(B, N, 2)``
+    [m·s], ``backwards`` (driving in reverse) and ``saturated`` (the last command was cut by the limit)."""
+
+    n_robots: int
+
+    def _allocate_state(self, batch_size: int) -> None:
+        self.integral = np.zeros((batch_size, self.n_robots, 2))
+        self.backwards = np.zeros((batch_size, self.n_robots), dtype=bool)
+        self.saturated = np.zeros((batch_size, self.n_robots), dtype=bool)
+
+    def reset(self, batch_size: int, env_ids: np.ndarray | None = None) -> None:
+        """Zero the integral and the flags of ``env_ids`` (all if ``None``); a new ``batch_size`` resets all."""
+        ids = reset_ids(batch_size, env_ids)
+        if self.integral.shape[0] != batch_size:
+            self._allocate_state(batch_size)
+            return
+        self.integral[ids] = 0.0
+        self.backwards[ids] = False
+        self.saturated[ids] = False
+
+
+class SynchronousController(ControllerState):
     """The synchronous controller as a batched policy over ``(B, N)``.
 
     :param config: the environment settings: the *nominal* robot parameters ``config.robot``, the
@@ -211,23 +233,9 @@ class SynchronousController:
         self._lam = np.asarray(self.gains.lam)
         self._k_r = np.asarray(self.gains.k_r)
         self._k_sync = np.asarray(self.gains.k_sync)
-        self.integral = np.zeros((0, self.n_robots, 2))  #: ∫ Δε dt, (B, N, 2) [m·s]
-        self.backwards = np.zeros((0, self.n_robots), dtype=bool)  #: driving in reverse, (B, N)
-        self.saturated = np.zeros((0, self.n_robots), dtype=bool)  #: last command was cut, (B, N)
+        self._allocate_state(0)
 
     # ------------------------------------------------------------------------------------------
-    def reset(self, batch_size: int, env_ids: np.ndarray | None = None) -> None:
-        """Zero the integral and the flags of ``env_ids`` (all if ``None``); a new ``batch_size`` resets all."""
-        ids = reset_ids(batch_size, env_ids)
-        if self.integral.shape[0] != batch_size:
-            self.integral = np.zeros((batch_size, self.n_robots, 2))
-            self.backwards = np.zeros((batch_size, self.n_robots), dtype=bool)
-            self.saturated = np.zeros((batch_size, self.n_robots), dtype=bool)
-            return
-        self.integral[ids] = 0.0
-        self.backwards[ids] = False
-        self.saturated[ids] = False
-
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``(B, N, 2)`` float32 for observations ``(B, N, OBS_DIM)``; advances the integral one step.
 
