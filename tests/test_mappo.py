@@ -199,7 +199,6 @@ def test_mappo_is_a_learner_of_the_leaderboard(tmp_path):
         ({"mode": "residual"}, "from scratch|needs a torque task"),
         ({"task": ""}, "trains on a task"),
         ({"net_arch": [64, 32]}, "equal hidden widths"),
-        ({"learning_rate_schedule": "linear"}, "does not take"),
         ({"stagger_starts": True}, "does not take"),
     ],  # fmt: skip
 )
@@ -208,3 +207,19 @@ def test_mappo_training_configuration_refuses_what_it_cannot_do(change, message)
 
     with pytest.raises(ValueError, match=message):
         TrainConfig(**{"algo": "mappo", "task": TASK, "mode": "scratch", **change})
+
+
+def test_mappo_takes_the_linear_learning_rate_schedule():
+    from training.config import TrainConfig
+    from training.mappo import MappoConfig, scheduled_learning_rate
+    from training.mappo_run import mappo_config
+
+    cfg = TrainConfig(algo="mappo", task=TASK, mode="scratch", batch_size=256, learning_rate=2e-4,
+                      learning_rate_schedule="linear")  # fmt: skip
+    m = mappo_config(cfg)
+    assert m.learning_rate_schedule == "linear"
+    assert [scheduled_learning_rate(m, d, 100) for d in (0, 25, 100, 120)] == pytest.approx([2e-4, 1.5e-4, 0.0, 0.0])
+    const = MappoConfig(task=TASK, learning_rate=2e-4)
+    assert scheduled_learning_rate(const, 90, 100) == pytest.approx(2e-4)
+    with pytest.raises(ValueError, match="learning_rate_schedule must be one of"):
+        MappoConfig(task=TASK, learning_rate_schedule="cosine")

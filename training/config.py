@@ -104,6 +104,12 @@ class TrainConfig:
         "exploration (gSDE) whose noise matrix is redrawn every k control steps, so the exploration is not "
         "averaged away by a plant that integrates the torque (initial noise scaled to --log-std-init)",
     )
+    squash_output: bool = _f(
+        False,
+        "PPO: squash the Gaussian through tanh into the action limits (SB3 offers it with gSDE only: needs "
+        "--sde-sample-freq >= 1), so that the mean cannot sit beyond a limit as it can when the sampled action is "
+        "clipped",
+    )
     n_steps: int = _f(128, "PPO: steps per slot per rollout")
     batch_size: int = _f(2048, "PPO: minibatch size; SAC: batch size")
     n_epochs: int = _f(5, "PPO: epochs per rollout")
@@ -133,8 +139,7 @@ class TrainConfig:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{k} must be an integer >= 1, got {v!r}")
-        if self.sde_sample_freq and self.algo != "ppo":
-            raise ValueError(f"sde_sample_freq (gSDE) is a PPO option; algo is {self.algo!r}")
+        self._check_exploration()
         for k in ("seed", "learning_starts", "checkpoint_every", "sde_sample_freq"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -156,6 +161,18 @@ class TrainConfig:
         self._check_task()
         self._check_and_resolve()
 
+    def _check_exploration(self) -> None:
+        """gSDE and the squashed Gaussian are PPO options, and SB3 squashes only with gSDE."""
+        if self.sde_sample_freq and self.algo != "ppo":
+            raise ValueError(f"sde_sample_freq (gSDE) is a PPO option; algo is {self.algo!r}")
+        if not isinstance(self.squash_output, bool):
+            raise ValueError(f"squash_output must be True or False, got {self.squash_output!r}")
+        if self.squash_output and (self.algo != "ppo" or not self.sde_sample_freq):
+            raise ValueError(
+                "squash_output is a PPO option that needs gSDE (--sde-sample-freq >= 1); "
+                f"got algo {self.algo!r}, sde_sample_freq {self.sde_sample_freq!r}"
+            )
+
     def _check_mappo(self) -> None:
         """MAPPO (:mod:`training.mappo_run`) trains from scratch on a task; the stable-baselines3-only options
         that would change its result are refused (VecNormalize does not apply: it normalises its inputs itself;
@@ -166,8 +183,7 @@ class TrainConfig:
             raise ValueError(f"algo mappo learns from scratch: use --mode scratch, got {self.mode!r}")
         if len(set(self.net_arch)) != 1:
             raise ValueError(f"algo mappo needs equal hidden widths (e.g. --net-arch 64 64), got {self.net_arch!r}")
-        unsupported = {"learning_rate_schedule": self.learning_rate_schedule != "constant",
-                       "train_sync_weight": self.train_sync_weight is not None,
+        unsupported = {"train_sync_weight": self.train_sync_weight is not None,
                        "train_reward_scale": self.train_reward_scale is not None,
                        "train_far_field": self.train_far_field is not None,
                        "train_episode_s": math.isfinite(self.train_episode_s),

@@ -43,6 +43,7 @@ from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.observation import OBS_DIM
 from sync_formation_env.tasks import Task, make_task, task_ids
 
+from .config import LR_SCHEDULES
 from .mappo_policy import FORMAT_VERSION, GROUP, POLICY_SUFFIX, build_actor, build_critic
 
 __all__ = ["MappoConfig", "TaskTorchRLEnv", "TRAIN_SEED_OFFSET", "train", "parse_args", "main"]
@@ -71,6 +72,7 @@ class MappoConfig:
     epochs: int = 10  #: PPO epochs per update
     minibatch_size: int = 1600  #: environment-steps per minibatch (each holds all robots of that step)
     learning_rate: float = 3e-4  #: Adam step size
+    learning_rate_schedule: str = "constant"  #: constant, or linear: to 0 over total_timesteps, set before each update
     gamma: float = 0.99  #: discount factor
     gae_lambda: float = 0.95  #: GAE lambda
     clip_epsilon: float = 0.2  #: PPO clip range
@@ -90,6 +92,10 @@ class MappoConfig:
             raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(task_ids())}")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.learning_rate_schedule not in LR_SCHEDULES:
+            raise ValueError(
+                f"learning_rate_schedule must be one of {LR_SCHEDULES}, got {self.learning_rate_schedule!r}"
+            )
         ints = ("seed", "total_timesteps", "num_envs", "rollout_steps", "epochs", "minibatch_size", "hidden", "depth",
                 "norm_steps", "torch_threads", "checkpoint_every")  # fmt: skip
         for k in ints:
@@ -342,6 +348,8 @@ def train(cfg: MappoConfig) -> Path:
                 loss.value_estimator(data, params=loss.critic_network_params,
                                      target_params=loss.target_critic_network_params)  # fmt: skip
             buffer.extend(data.reshape(-1))
+            for group in optim.param_groups:
+                group["lr"] = scheduled_learning_rate(cfg, frames - data.numel(), frames_total)
             parts: dict[str, list[float]] = {k: [] for k in CURVE_COLUMNS[7:-1]}
             for _ in range(cfg.epochs):
                 for _ in range(cfg.frames_per_batch // cfg.minibatch_size):
@@ -390,6 +398,15 @@ def _drain_episodes(env: Any) -> list[dict[str, float]]:
     return eps
 
 
+def scheduled_learning_rate(cfg: MappoConfig, done: int, total: int) -> float:
+    """The learning rate of an update that starts after ``done`` of the run's ``total`` environment-steps:
+    ``learning_rate``, or with the linear schedule ``learning_rate · (1 − done / total)`` (the SB3 learners' schedule,
+    whose rate is also set from the progress at the start of each update)."""
+    if cfg.learning_rate_schedule == "constant":
+        return cfg.learning_rate
+    return cfg.learning_rate * max(0.0, 1.0 - done / max(total, 1))
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m training.mappo",
@@ -403,7 +420,7 @@ def _parser() -> argparse.ArgumentParser:
             p.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=docs.get(f.name, ""))
         else:
             kind = {"int": int, "float": float, "str": str}[str(f.type)]
-            choices = BACKENDS if f.name == "backend" else None
+            choices = {"backend": BACKENDS, "learning_rate_schedule": LR_SCHEDULES}.get(f.name)
             p.add_argument(flag, type=kind, default=f.default, choices=choices, help=docs.get(f.name, ""))
     return p
 
