@@ -312,6 +312,48 @@ def test_gsde_noise_is_calibrated_to_log_std_init_and_held_between_redraws():
     venv.close()
 
 
+def test_squashed_gaussian_keeps_every_action_inside_the_limits(tmp_path):
+    """``squash_output``: the sampled actions pass through tanh (never clipped), the deterministic action starts at
+    zero, and the saved model reloads with its squashing."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from sync_formation_env.observation import OBS_DIM
+    from sync_formation_env.tasks import make_task
+    from training.model_policy import load_model_policy
+    from training.train import _make_model, make_training_env
+
+    cfg = TrainConfig(task="paper-vel-50ms-v0", mode="scratch", num_envs=4, n_steps=8, batch_size=64, n_epochs=1,
+                      sde_sample_freq=1, squash_output=True, log_std_init=1.0, total_timesteps=128,
+                      out_dir=str(tmp_path), name="sq", progress=False)  # fmt: skip
+    venv = make_training_env(cfg)
+    model = _make_model(cfg, venv)
+    assert model.policy.squash_output
+    obs = torch.randn(2048, *model.policy.observation_space.shape, generator=torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        a = model.policy.get_distribution(obs).sample().numpy()
+    # σ = e ≈ 2.7 before the tanh: a clipped Gaussian would put ~70 % of its draws on the limits
+    assert np.all(np.abs(a) < 1.0) and np.mean(np.abs(a) > 0.9) > 0.2
+    np.testing.assert_array_equal(model.predict(venv.reset(), deterministic=True)[0], 0.0)
+    venv.close()
+    run = train(cfg)
+    pol = load_model_policy(run / "model.zip", make_task("paper-vel-50ms-v0").config)
+    reloaded = PPO.load(str(run / "model.zip"), device="cpu")
+    assert reloaded.policy.squash_output and TrainConfig.from_json((run / "config.json").read_text()).squash_output
+    pol.reset(1)
+    act = pol(np.zeros((1, 4, OBS_DIM), dtype=np.float32))
+    assert act.shape == (1, 4, 2) and np.all(np.abs(act) <= 1.0)
+
+
+def test_squash_output_needs_ppo_with_gsde():
+    with pytest.raises(ValueError, match="needs gSDE"):
+        TrainConfig(squash_output=True)
+    with pytest.raises(ValueError, match="needs gSDE"):
+        TrainConfig(algo="sac", squash_output=True)
+    with pytest.raises(ValueError, match="squash_output must be True or False"):
+        TrainConfig(squash_output=1, sde_sample_freq=1)
+
+
 def test_gsde_is_refused_for_sac_and_for_negative_frequencies():
     with pytest.raises(ValueError, match="gSDE"):
         TrainConfig(algo="sac", sde_sample_freq=10)

@@ -147,7 +147,8 @@ def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
             "MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
             gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
             target_kl=None if math.isinf(cfg.target_kl) else cfg.target_kl,
-            policy_kwargs=dict(net_arch=dict(pi=list(cfg.net_arch), vf=list(cfg.net_arch)), log_std_init=cfg.log_std_init),
+            policy_kwargs=dict(net_arch=dict(pi=list(cfg.net_arch), vf=list(cfg.net_arch)), log_std_init=cfg.log_std_init,
+                               squash_output=cfg.squash_output),
             use_sde=cfg.sde_sample_freq > 0, sde_sample_freq=cfg.sde_sample_freq or -1, **common,
         )  # fmt: skip
         last = model.policy.action_net
