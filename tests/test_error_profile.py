@@ -35,8 +35,8 @@ def test_one_episode_profile_adds_up_to_the_leaderboard_metric():
 
 
 def test_torque_laws_run_on_the_reference_like_the_leaderboard():
-    prof = error_profile(TASK, "uncoupled", "validation", max_episodes=1)
-    ref = evaluate_on_task(TASK, "uncoupled", "validation", max_episodes=1)
+    prof = error_profile(TASK, "zero", "validation", max_episodes=1)
+    ref = evaluate_on_task(TASK, "zero", "validation", max_episodes=1)
     assert prof["pooled_rms_position_error"] == pytest.approx(ref["summary"]["rms_position_error"]["mean"], rel=1e-9)
     assert prof["time"][1] == pytest.approx(0.005)  # the 5 ms reference, not the task's 50 ms
 
@@ -56,11 +56,12 @@ def test_bad_split_and_episode_count_are_refused():
 
 def test_cli_writes_json_and_reports_bad_input(tmp_path, capsys):
     out = tmp_path / "p.json"
-    assert main(["--task", TASK, "--policy", "zero", "--max-episodes", "1", "--json", str(out)]) == 0
+    law = "uncoupled-cascade-scheduled"  # at the task's 50 ms: 200 steps
+    assert main(["--task", TASK, "--policy", law, "--max-episodes", "1", "--json", str(out)]) == 0
     table = capsys.readouterr().out
-    assert table.startswith("| policy | pooled RMS e [m] |") and "| zero |" in table
+    assert table.startswith("| policy | pooled RMS e [m] |") and f"| {law} |" in table
     [res] = json.loads(out.read_text())
-    assert res["policy"] == "zero" and len(res["windows"]) == 4
+    assert res["policy"] == law and len(res["windows"]) == 4
     proc = subprocess.run([sys.executable, "-m", "evaluation.error_profile", "--task", TASK, "--edges", "1", "2"],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 2 and "edges must be finite and start at 0 s" in proc.stderr
