@@ -360,7 +360,7 @@ def train(cfg: MappoConfig) -> Path:
                     optim.step()
                     optim.zero_grad()
                     for k in parts:
-                        parts[k].append(float(vals[k].mean()))
+                        parts[k].append(float(vals[k].detach().mean()))
             collector.update_policy_weights_()
             eps = _drain_episodes(env)
             episodes += len(eps)
