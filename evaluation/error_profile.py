@@ -64,9 +64,11 @@ def error_profile(
         "windows": [{"start", "end", "mean_square", "share"}]}`` — ``pooled_rms_position_error`` is the RMS over
         robots, instants and episodes together (the leaderboard's ``rms_position_error`` is the mean over
         episodes of each episode's RMS: the two differ where episodes differ); ``rms_over_time`` is the RMS over robots and
-        episodes at each recorded instant ``time`` (an episode that ended early counts until it ended); a
+        episodes at each recorded instant ``time`` (an episode that ended early counts until it ended; ``None`` where
+        every episode had ended); a
         window's ``share`` is its part of the summed square error (the shares add to 1).
-    :raises ValueError: an unknown task, policy or split, or bad edges.
+    :raises ValueError: an unknown task, policy or split, or bad edges (not from 0, not increasing, or not inside
+        the episode).
     """
     bounds = _check_edges(edges)
     if split not in SPLITS:
@@ -77,9 +79,12 @@ def error_profile(
         if isinstance(max_episodes, bool) or not isinstance(max_episodes, int) or max_episodes < 1:
             raise ValueError(f"max_episodes must be an integer >= 1, got {max_episodes!r}")
         pairs = pairs[:max_episodes]
-    sq_sum: np.ndarray | None = None  # per instant: summed ‖e‖² over robots and live episodes
-    count: np.ndarray | None = None  # per instant: robots × live episodes
-    time: np.ndarray | None = None
+    horizon = pairs[0][0].max_steps * pairs[0][0].control_dt  # every episode of a task has the same horizon
+    if bounds[-1] >= horizon - 1e-9:
+        raise ValueError(f"edges must lie inside the episode (0 to {horizon:g} s), got {list(edges)!r}")
+    steps = pairs[0][0].max_steps + 1  # recorded instants: the reset and every step
+    time = np.arange(steps) * pairs[0][0].control_dt
+    sq_sum, count = np.zeros(steps), np.zeros(steps)  # per instant: summed ‖e‖², robots × live episodes
     k = 0
     while k < len(pairs):  # one batch per run of episodes with the same settings (the procedural task)
         cfg, j = pairs[k][0], k
@@ -88,16 +93,9 @@ def error_profile(
         tr = run_episodes(cfg, load_policy(policy, cfg), [s for _, s in pairs[k:j]], max_steps=cfg.max_steps)
         e2 = np.where(tr.valid[..., None], (tr.position_error**2).sum(-1), 0.0)  # (T, B, N)
         n = np.broadcast_to(tr.valid[..., None], e2.shape).sum(axis=(1, 2)).astype(float)
-        steps = cfg.max_steps + 1  # every batch of a task has the same horizon; pad a batch that ended early
-        part, cnt = np.zeros(steps), np.zeros(steps)
-        part[: len(tr.time)] = e2.sum(axis=(1, 2))
-        cnt[: len(tr.time)] = n
-        sq_sum = part if sq_sum is None else sq_sum + part
-        count = cnt if count is None else count + cnt
-        if time is None or len(tr.time) > len(time):
-            time = np.arange(steps) * cfg.control_dt
+        sq_sum[: len(tr.time)] += e2.sum(axis=(1, 2))  # a batch whose episodes all ended early is shorter
+        count[: len(tr.time)] += n
         k = j
-    assert sq_sum is not None and count is not None and time is not None
     total = float(sq_sum.sum())
     windows = []
     for a, b in zip(bounds, (*bounds[1:], math.inf), strict=True):
@@ -108,8 +106,7 @@ def error_profile(
             "mean_square": float(sq_sum[m].sum() / max(count[m].sum(), 1.0)),
             "share": float(sq_sum[m].sum() / total) if total > 0 else 0.0,
         })  # fmt: skip
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rms_t = np.sqrt(np.where(count > 0, sq_sum / np.maximum(count, 1.0), np.nan))
+    rms_t = [math.sqrt(q / c) if c > 0 else None for q, c in zip(sq_sum, count, strict=True)]
     return {
         "task": t.id,
         "policy": policy,
@@ -117,7 +114,7 @@ def error_profile(
         "episodes": len(pairs),
         "pooled_rms_position_error": math.sqrt(total / max(float(count.sum()), 1.0)),
         "time": time.tolist(),
-        "rms_over_time": rms_t.tolist(),
+        "rms_over_time": rms_t,
         "windows": windows,
     }
 
@@ -133,9 +130,8 @@ def plot_profiles(results: Sequence[dict[str, Any]], path: str) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     for r in results:
-        ax.semilogy(
-            r["time"], r["rms_over_time"], label=f"{r['policy']} (pooled RMS e {r['pooled_rms_position_error']:.4f} m)"
-        )
+        rms = [math.nan if v is None else v for v in r["rms_over_time"]]  # None: every episode had ended
+        ax.semilogy(r["time"], rms, label=f"{r['policy']} (pooled RMS e {r['pooled_rms_position_error']:.4f} m)")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("RMS position error [m]")
     ax.set_title(f"{results[0]['task']}, {results[0]['split']} episodes ({results[0]['episodes']})")

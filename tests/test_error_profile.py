@@ -47,6 +47,11 @@ def test_bad_edges_are_refused(edges):
         error_profile(TASK, "zero", "validation", edges, max_episodes=1)
 
 
+def test_edges_beyond_the_episode_are_refused():
+    with pytest.raises(ValueError, match=r"inside the episode \(0 to 10 s\)"):
+        error_profile(TASK, "uncoupled-cascade-scheduled", "validation", (0.0, 10.0), max_episodes=1)
+
+
 def test_bad_split_and_episode_count_are_refused():
     with pytest.raises(ValueError, match="split"):
         error_profile(TASK, "zero", "train")
