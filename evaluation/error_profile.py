@@ -23,11 +23,11 @@ from typing import Any
 import numpy as np
 
 from sync_formation_env._cli import DefaultsHelpFormatter
-from sync_formation_env.tasks import Task, make_task, task_ids
+from sync_formation_env.tasks import Task
 
 from .registry import load_policy
 from .rollout import run_episodes
-from .task_eval import SPLITS, runs_on_reference
+from .task_eval import SPLITS, add_episode_arguments, episode_batches, task_episodes
 
 __all__ = ["DEFAULT_EDGES", "error_profile", "main"]
 
@@ -73,29 +73,19 @@ def error_profile(
     bounds = _check_edges(edges)
     if split not in SPLITS:
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-    t = task if isinstance(task, Task) else make_task(task)
-    pairs = t.episodes(split, reference=runs_on_reference(t, policy))
-    if max_episodes is not None:
-        if isinstance(max_episodes, bool) or not isinstance(max_episodes, int) or max_episodes < 1:
-            raise ValueError(f"max_episodes must be an integer >= 1, got {max_episodes!r}")
-        pairs = pairs[:max_episodes]
+    t, pairs = task_episodes(task, policy, split, max_episodes)
     horizon = pairs[0][0].max_steps * pairs[0][0].control_dt  # every episode of a task has the same horizon
     if bounds[-1] >= horizon - 1e-9:
         raise ValueError(f"edges must lie inside the episode (0 to {horizon:g} s), got {list(edges)!r}")
     steps = pairs[0][0].max_steps + 1  # recorded instants: the reset and every step
     time = np.arange(steps) * pairs[0][0].control_dt
     sq_sum, count = np.zeros(steps), np.zeros(steps)  # per instant: summed ‖e‖², robots × live episodes
-    k = 0
-    while k < len(pairs):  # one batch per run of episodes with the same settings (the procedural task)
-        cfg, j = pairs[k][0], k
-        while j < len(pairs) and pairs[j][0] is cfg:
-            j += 1
-        tr = run_episodes(cfg, load_policy(policy, cfg), [s for _, s in pairs[k:j]], max_steps=cfg.max_steps)
+    for cfg, seeds in episode_batches(pairs):
+        tr = run_episodes(cfg, load_policy(policy, cfg), seeds, max_steps=cfg.max_steps)
         e2 = np.where(tr.valid[..., None], (tr.position_error**2).sum(-1), 0.0)  # (T, B, N)
         n = np.broadcast_to(tr.valid[..., None], e2.shape).sum(axis=(1, 2)).astype(float)
         sq_sum[: len(tr.time)] += e2.sum(axis=(1, 2))  # a batch whose episodes all ended early is shorter
         count[: len(tr.time)] += n
-        k = j
     total = float(sq_sum.sum())
     windows = []
     for a, b in zip(bounds, (*bounds[1:], math.inf), strict=True):
@@ -148,11 +138,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Split policies' RMS position error on a task by time window: where in the episode it lies.",
         formatter_class=DefaultsHelpFormatter,
     )
-    p.add_argument("--task", required=True, help=f"task id: {', '.join(task_ids())}")
-    p.add_argument("--policy", nargs="+", default=["uncoupled", "synchronous"], help="names or model files")
-    p.add_argument("--split", choices=SPLITS, default="validation", help="which episode seeds")
+    add_episode_arguments(p, ("uncoupled", "synchronous"))
     p.add_argument("--edges", type=float, nargs="+", default=list(DEFAULT_EDGES), help="window starts [s], from 0")
-    p.add_argument("--max-episodes", type=int, default=None, help="use only the first K episodes of the split")
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     p.add_argument("--figure", default=None, help="also plot RMS error over time to this image (viz extra)")
     args = p.parse_args(argv)

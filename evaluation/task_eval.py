@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -30,7 +30,10 @@ from .metrics import episode_metrics, summarise
 from .registry import load_policy
 from .rollout import run_episodes
 
-__all__ = ["SPLITS", "evaluate_on_task", "runs_on_reference", "split_seeds", "main"]
+__all__ = [
+    "SPLITS", "add_episode_arguments", "episode_batches", "evaluate_on_task", "runs_on_reference", "split_seeds",
+    "task_episodes", "main",
+]  # fmt: skip
 
 SPLITS = ("validation", "test", "train_formations")
 
@@ -48,6 +51,44 @@ def split_seeds(task: Task, split: str) -> tuple[int, ...]:
     return tuple(s for _, s in task.episodes(split))
 
 
+def task_episodes(
+    task: str | Task, policy: str, split: str, max_episodes: int | None = None
+) -> tuple[Task, list[tuple[Any, int]]]:
+    """The task and the ``(config, seed)`` episodes of ``split`` that ``policy`` runs on (the 5 ms reference for a
+    torque law, :func:`runs_on_reference`), the first ``max_episodes`` of them if given.
+
+    :raises ValueError: an unknown task or split, or ``max_episodes`` not an integer >= 1.
+    """
+    t = task if isinstance(task, Task) else make_task(task)
+    pairs = t.episodes(split, reference=runs_on_reference(t, policy))
+    if max_episodes is not None:
+        if isinstance(max_episodes, bool) or not isinstance(max_episodes, int) or max_episodes < 1:
+            raise ValueError(f"max_episodes must be an integer >= 1, got {max_episodes!r}")
+        pairs = pairs[:max_episodes]
+    return t, pairs
+
+
+def episode_batches(pairs: Sequence[tuple[Any, int]]) -> Iterator[tuple[Any, list[int]]]:
+    """``(config, seeds)`` for each run of consecutive episodes with the same settings (one batch each; a
+    procedural task has one configuration per formation)."""
+    k = 0
+    while k < len(pairs):
+        cfg, j = pairs[k][0], k
+        while j < len(pairs) and pairs[j][0] is cfg:
+            j += 1
+        yield cfg, [s for _, s in pairs[k:j]]
+        k = j
+
+
+def add_episode_arguments(p: argparse.ArgumentParser, policies: Sequence[str]) -> None:
+    """Add the flags every script over a task's episodes has: ``--task``, ``--policy`` (default ``policies``),
+    ``--split``, ``--max-episodes``."""
+    p.add_argument("--task", required=True, help=f"task id: {', '.join(task_ids())}")
+    p.add_argument("--policy", nargs="+", default=list(policies), help="names or model files")
+    p.add_argument("--split", choices=SPLITS, default="validation", help="which episode seeds")
+    p.add_argument("--max-episodes", type=int, default=None, help="use only the first K episodes of the split")
+
+
 def evaluate_on_task(
     task: str | Task, policy: str, split: str = "validation", *, max_episodes: int | None = None
 ) -> dict[str, Any]:
@@ -58,20 +99,10 @@ def evaluate_on_task(
     :returns: ``{"task", "policy", "split", "control_dt", "interface", "seeds", "episodes": [metrics per
         episode], "summary": {metric: {"mean", "ci95", "n"}}}``.
     """
-    t = task if isinstance(task, Task) else make_task(task)
-    pairs = t.episodes(split, reference=runs_on_reference(t, policy))
-    if max_episodes is not None:
-        if isinstance(max_episodes, bool) or not isinstance(max_episodes, int) or max_episodes < 1:
-            raise ValueError(f"max_episodes must be an integer >= 1, got {max_episodes!r}")
-        pairs = pairs[:max_episodes]
+    t, pairs = task_episodes(task, policy, split, max_episodes)
     eps: list[dict[str, float]] = []
-    k = 0
-    while k < len(pairs):  # one batch per run of episodes with the same settings
-        cfg, j = pairs[k][0], k
-        while j < len(pairs) and pairs[j][0] is cfg:
-            j += 1
-        eps += episode_metrics(run_episodes(cfg, load_policy(policy, cfg), [s for _, s in pairs[k:j]]))
-        k = j
+    for cfg, seeds in episode_batches(pairs):
+        eps += episode_metrics(run_episodes(cfg, load_policy(policy, cfg), seeds))
     cfg = pairs[0][0]
     return {
         "task": t.id,
@@ -91,10 +122,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Evaluate policies on a task of the suite, on its validation or test episodes.",
         formatter_class=DefaultsHelpFormatter,
     )
-    p.add_argument("--task", required=True, help=f"task id: {', '.join(task_ids())}")
-    p.add_argument("--policy", nargs="+", default=["zero", "uncoupled", "synchronous"], help="names or model files")
-    p.add_argument("--split", choices=SPLITS, default="validation", help="which episode seeds")
-    p.add_argument("--max-episodes", type=int, default=None, help="use only the first K episodes of the split")
+    add_episode_arguments(p, ("zero", "uncoupled", "synchronous"))
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     args = p.parse_args(argv)
     try:
