@@ -110,6 +110,12 @@ class TrainConfig:
         "--sde-sample-freq >= 1), so that the mean cannot sit beyond a limit as it can when the sampled action is "
         "clipped",
     )
+    mirror_symmetry: bool = _f(
+        False,
+        "PPO or MAPPO from scratch: average the actor (PPO: and the critic) over the robot's heading-reversal "
+        "symmetry (sync_formation_env.symmetry; training.mirror_policy), so that the policy drives backwards as it "
+        "learns to drive forwards; the observation statistics are those of the observations and their mirror images",
+    )
     n_steps: int = _f(128, "PPO: steps per slot per rollout")
     batch_size: int = _f(2048, "PPO: minibatch size; SAC: batch size")
     n_epochs: int = _f(5, "PPO: epochs per rollout")
@@ -140,6 +146,7 @@ class TrainConfig:
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{k} must be an integer >= 1, got {v!r}")
         self._check_exploration()
+        self._check_mirror()
         for k in ("seed", "learning_starts", "checkpoint_every", "sde_sample_freq"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -171,6 +178,17 @@ class TrainConfig:
             raise ValueError(
                 "squash_output is a PPO option that needs gSDE (--sde-sample-freq >= 1); "
                 f"got algo {self.algo!r}, sde_sample_freq {self.sde_sample_freq!r}"
+            )
+
+    def _check_mirror(self) -> None:
+        """The mirror-symmetric policy is a PPO policy from scratch with the plain diagonal Gaussian."""
+        if not isinstance(self.mirror_symmetry, bool):
+            raise ValueError(f"mirror_symmetry must be True or False, got {self.mirror_symmetry!r}")
+        if self.mirror_symmetry and (self.algo == "sac" or self.mode != "scratch" or self.sde_sample_freq):
+            raise ValueError(
+                "mirror_symmetry is a PPO or MAPPO option from scratch with Gaussian noise drawn every step (the "
+                f"residual's base action and gSDE's noise are not mirrored); got algo {self.algo!r}, mode "
+                f"{self.mode!r}, sde_sample_freq {self.sde_sample_freq!r}"
             )
 
     def _check_mappo(self) -> None:

@@ -105,7 +105,14 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
         )
     venv = SyncFormationVecEnv(env)
     seed_training_env(venv, cfg)
-    return VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
+    normalised = VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
+    if cfg.mirror_symmetry and cfg.norm_obs:  # statistics that commute with the mirror map (training.mirror_policy)
+        from sync_formation_env.symmetry import mirror_observation_signs
+
+        from .mirror_policy import MirroredRunningMeanStd
+
+        normalised.obs_rms = MirroredRunningMeanStd(mirror_observation_signs())
+    return normalised
 
 
 def seed_training_env(venv: SyncFormationVecEnv | VecNormalize, cfg: TrainConfig) -> list[int]:
@@ -143,12 +150,23 @@ def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
     common = dict(learning_rate=lr, gamma=cfg.gamma, seed=cfg.seed, device="cpu", verbose=0,
                   tensorboard_log=str(cfg.run_dir / "tb"))  # fmt: skip
     if cfg.algo == "ppo":
+        policy: Any = "MlpPolicy"
+        mirror: dict[str, Any] = {}
+        if cfg.mirror_symmetry:
+            from sync_formation_env.symmetry import mirror_action_matrix, mirror_observation_signs
+
+            from .mirror_policy import MirrorSymmetricPolicy
+
+            interface = venv.venv.batched_env.config.action_interface
+            policy = MirrorSymmetricPolicy
+            mirror = dict(obs_signs=mirror_observation_signs().tolist(),
+                          action_matrix=mirror_action_matrix(interface).tolist())  # fmt: skip
         model = PPO(
-            "MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+            policy, venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
             gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
             target_kl=None if math.isinf(cfg.target_kl) else cfg.target_kl,
             policy_kwargs=dict(net_arch=dict(pi=list(cfg.net_arch), vf=list(cfg.net_arch)), log_std_init=cfg.log_std_init,
-                               squash_output=cfg.squash_output),
+                               squash_output=cfg.squash_output, **mirror),
             use_sde=cfg.sde_sample_freq > 0, sde_sample_freq=cfg.sde_sample_freq or -1, **common,
         )  # fmt: skip
         last = model.policy.action_net
