@@ -4,6 +4,7 @@ training whose saved policy loads and evaluates on a task, and the CLI's errors.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 
 import numpy as np
@@ -223,3 +224,42 @@ def test_mappo_takes_the_linear_learning_rate_schedule():
     assert scheduled_learning_rate(const, 90, 100) == pytest.approx(2e-4)
     with pytest.raises(ValueError, match="learning_rate_schedule must be one of"):
         MappoConfig(task=TASK, learning_rate_schedule="cosine")
+
+
+def test_a_mirror_symmetric_mappo_actor_is_equivariant_after_training_and_reloading(tmp_path):
+    """``mirror_symmetry``: the actor is averaged over the heading-reversal symmetry, its input statistics commute
+    with the mirror map, and the saved file reloads as the same equivariant policy."""
+    from sync_formation_env.symmetry import mirror_action_matrix, mirror_observation_signs
+    from training.config import TrainConfig
+    from training.mappo_policy import build_actor
+    from training.mappo_run import mappo_config
+
+    signs = mirror_observation_signs()
+    m = mirror_action_matrix("velocity")
+    cfg = dataclasses.replace(_smoke_cfg(tmp_path, name="mirror"), mirror_symmetry=True, learning_rate=1e-2)
+    run = train(cfg)
+    pol = load_policy(str(run / "policy.mappo"), make_task(TASK).config)
+    np.testing.assert_array_equal(pol.actor.module[0].module[0].loc.numpy()[signs < 0], 0.0)
+    obs, _ = make_task(TASK).batched_env(3).reset(seed=5)
+    act, act_m = pol(obs), pol(obs * signs)
+    assert np.abs(act).max() > 1e-3
+    np.testing.assert_allclose(act_m, act @ m.T, atol=1e-5)
+    # the plain actor with the same weights inside would not be equivariant: the averaging is what makes it so
+    plain = build_actor(4, np.zeros(29), np.ones(29), [-1, -1], [1, 1])
+    inner = pol.actor.module[0].module[1].net.state_dict()
+    plain.module[0].module[1].load_state_dict(inner)
+    td_in = {"observation": torch.as_tensor(obs * signs)}
+    from tensordict import TensorDict
+
+    with torch.no_grad():
+        a = plain.module[0](TensorDict({GROUP: TensorDict(td_in, batch_size=(3, 4))}, batch_size=(3,)))[GROUP, "loc"]
+        b = plain.module[0](TensorDict({GROUP: TensorDict({"observation": torch.as_tensor(obs)}, batch_size=(3, 4))},
+                                       batch_size=(3,)))[GROUP, "loc"]  # fmt: skip
+    assert not np.allclose(a.numpy(), b.numpy() @ m.T, atol=1e-3)
+    assert mappo_config(
+        TrainConfig(algo="mappo", task=TASK, mode="scratch", batch_size=256, mirror_symmetry=True)
+    ).mirror_symmetry
+    with pytest.raises(ValueError, match="mirror_symmetry must be True or False"):
+        MappoConfig(task=TASK, mirror_symmetry=1)
+    with pytest.raises(ValueError, match="symmetric action limits"):
+        build_actor(4, np.zeros(29), np.ones(29), [0, -1], [1, 1], mirror_interface="velocity")

@@ -45,7 +45,7 @@ from sync_formation_env.tasks import Task, make_task, task_ids
 
 from .config import LR_SCHEDULES
 from .mappo_env import TaskTorchRLEnv, pettingzoo_env
-from .mappo_policy import FORMAT_VERSION, GROUP, POLICY_SUFFIX, build_actor, build_critic
+from .mappo_policy import FORMAT_VERSION, GROUP, POLICY_SUFFIX, build_actor, build_critic, mirror_input_stats
 
 __all__ = ["MappoConfig", "TaskTorchRLEnv", "TRAIN_SEED_OFFSET", "train", "parse_args", "main"]
 
@@ -87,6 +87,7 @@ class MappoConfig:
     torch_threads: int = 1  #: torch intra-op threads
     progress: bool = True  #: print a progress line after every update
     checkpoint_every: int = 0  #: save the actor every this many robot-steps in checkpoints/ (0: never)
+    mirror_symmetry: bool = False  #: average the actor over the heading-reversal symmetry (sync_formation_env.symmetry)
 
     def __post_init__(self) -> None:
         if self.task not in task_ids(latest_only=False):
@@ -120,6 +121,8 @@ class MappoConfig:
                 f"minibatch_size={self.minibatch_size} exceeds the environment-steps of one update "
                 f"({self.frames_per_batch} = num_envs × rollout_steps); lower it or raise rollout_steps"
             )
+        if not isinstance(self.mirror_symmetry, bool):
+            raise ValueError(f"mirror_symmetry must be True or False, got {self.mirror_symmetry!r}")
         if self.name and ("/" in self.name or self.name in (".", "..")):
             raise ValueError(f"name must be a plain folder name, got {self.name!r}")
 
@@ -165,7 +168,7 @@ def _save_policy(path: Path, actor: Any, cfg: MappoConfig, task: Task, low: np.n
         "n_robots": task.config.n_robots, "action_interface": task.config.action_interface,
         "action_mode": task.config.action_mode, "action_low": [float(x) for x in low],
         "action_high": [float(x) for x in high],
-        "arch": {"hidden": cfg.hidden, "depth": cfg.depth, "init_scale": cfg.init_scale},
+        "arch": {"hidden": cfg.hidden, "depth": cfg.depth, "init_scale": cfg.init_scale, "mirror": cfg.mirror_symmetry},
         "actor": actor.state_dict(),
     }  # fmt: skip
     path.parent.mkdir(exist_ok=True)
@@ -198,9 +201,12 @@ def train(cfg: MappoConfig) -> Path:
     env = TaskTorchRLEnv(task, cfg.envs) if cfg.backend == "batched" else pettingzoo_env(task)
     env.set_seed(TRAIN_SEED_OFFSET + 1000 * cfg.seed)  # the training streams; the stats below use them too
     obs_loc, obs_scale, st_loc, st_scale = _input_stats(env, cfg.norm_steps)
+    if cfg.mirror_symmetry:
+        obs_loc, obs_scale = mirror_input_stats(obs_loc, obs_scale)
     spec = env.full_action_spec[GROUP, "action"]
     low, high = spec.space.low.reshape(-1, 2)[0].numpy(), spec.space.high.reshape(-1, 2)[0].numpy()
-    actor = build_actor(n, obs_loc, obs_scale, low, high, hidden=cfg.hidden, depth=cfg.depth, init_scale=cfg.init_scale)
+    actor = build_actor(n, obs_loc, obs_scale, low, high, hidden=cfg.hidden, depth=cfg.depth, init_scale=cfg.init_scale,
+                        mirror_interface=task.config.action_interface if cfg.mirror_symmetry else None)  # fmt: skip
     critic = build_critic(n, st_loc, st_scale, hidden=cfg.hidden, depth=cfg.depth)
     loss = ClipPPOLoss(actor_network=actor, critic_network=critic, clip_epsilon=cfg.clip_epsilon,
                        entropy_coeff=cfg.entropy_coef, normalize_advantage=True,

@@ -61,6 +61,44 @@ def _normaliser(loc: Any, scale: Any) -> Any:
     return Normalise()
 
 
+def _mirror_averaged(net: Any, interface: str) -> Any:
+    """``x -> ½ (net(x) + P net(M x))``: ``net``'s 4 outputs (loc and scale parameter of the two actions) averaged
+    over the heading-reversal symmetry (:mod:`sync_formation_env.symmetry`); ``P`` maps the loc by ``M_a`` and the
+    scale by ``|M_a|``, so the Gaussian before the tanh is equivariant (``training.mirror_policy`` for PPO)."""
+    import torch
+    from torch import nn
+
+    from sync_formation_env.symmetry import mirror_action_matrix, mirror_observation_signs
+
+    m = mirror_action_matrix(interface)
+    p = np.zeros((4, 4))
+    p[:2, :2], p[2:, 2:] = m, np.abs(m)
+
+    class MirrorAveraged(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.net = net
+            self.register_buffer("signs", torch.as_tensor(mirror_observation_signs()).clone())
+            self.register_buffer("out_map_t", torch.as_tensor(p.T, dtype=torch.float32).clone())
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return 0.5 * (self.net(x) + self.net(x * self.signs) @ self.out_map_t)
+
+    return MirrorAveraged()
+
+
+def mirror_input_stats(loc: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Observation statistics that commute with the mirror map: those of the observations and their mirror images
+    (a flipped column's mean is 0 and its scale the root mean square about 0)."""
+    from sync_formation_env.symmetry import mirror_observation_signs
+
+    flip = mirror_observation_signs() < 0
+    loc, scale = np.array(loc, dtype=np.float64), np.array(scale, dtype=np.float64)
+    scale[flip] = np.sqrt(scale[flip] ** 2 + loc[flip] ** 2)
+    loc[flip] = 0.0
+    return loc, scale
+
+
 def build_actor(
     n_robots: int,
     obs_loc: Any,
@@ -70,6 +108,7 @@ def build_actor(
     hidden: int = 64,
     depth: int = 2,
     init_scale: float = 1.0,
+    mirror_interface: str | None = None,
 ) -> Any:
     """The shared actor: a TorchRL ``ProbabilisticActor`` reading ``("robot", "observation")`` ``(..., N, 29)``.
 
@@ -81,6 +120,8 @@ def build_actor(
     :param hidden: units per hidden layer.
     :param depth: hidden layers.
     :param init_scale: the Gaussian's standard deviation (before the tanh) when the network outputs zero.
+    :param mirror_interface: ``None``, or the action interface whose mirror map the network is averaged over
+        (``--mirror-symmetry``; give it statistics from :func:`mirror_input_stats` and symmetric action limits).
     :returns: the actor; it writes ``("robot", "action")`` and ``("robot", "sample_log_prob")``.
     """
     import torch
@@ -88,14 +129,17 @@ def build_actor(
     from torch import nn
     from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
 
-    net = nn.Sequential(
-        _normaliser(obs_loc, obs_scale),
-        MultiAgentMLP(
-            n_agent_inputs=OBS_DIM, n_agent_outputs=4, n_agents=n_robots, centralized=False, share_params=True,
-            depth=depth, num_cells=hidden, activation_class=nn.Tanh,
-        ),
-        NormalParamExtractor(scale_mapping=f"biased_softplus_{float(init_scale)}"),
+    mlp = MultiAgentMLP(
+        n_agent_inputs=OBS_DIM, n_agent_outputs=4, n_agents=n_robots, centralized=False, share_params=True,
+        depth=depth, num_cells=hidden, activation_class=nn.Tanh,
     )  # fmt: skip
+    if mirror_interface is not None:
+        if not np.allclose(np.asarray(action_low), -np.asarray(action_high)):
+            raise ValueError(f"a mirror-symmetric actor needs symmetric action limits, got {action_low}, {action_high}")
+        mlp = _mirror_averaged(mlp, mirror_interface)
+    net = nn.Sequential(
+        _normaliser(obs_loc, obs_scale), mlp, NormalParamExtractor(scale_mapping=f"biased_softplus_{float(init_scale)}")
+    )
     module = TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "loc"), (GROUP, "scale")])
     low = torch.as_tensor(np.asarray(action_low, dtype=np.float32))
     high = torch.as_tensor(np.asarray(action_high, dtype=np.float32))
@@ -163,6 +207,7 @@ class MappoPolicy:
         self.actor = build_actor(
             self.n_robots, np.zeros(OBS_DIM), np.ones(OBS_DIM), payload["action_low"], payload["action_high"],
             hidden=arch["hidden"], depth=arch["depth"], init_scale=arch.get("init_scale", 1.0),
+            mirror_interface=config.action_interface if arch.get("mirror", False) else None,
         )  # fmt: skip
         self.actor.load_state_dict(payload["actor"])
         self.actor.eval()
