@@ -485,3 +485,37 @@ def test_the_residual_scale_refuses_a_bool():
     env = BatchedEnv(1, "paper", horizon=0.1)
     with pytest.raises(ValueError, match="alpha must be finite and > 0"):
         ResidualBatchedEnv(env, make_policy("synchronous", env.config), alpha=True)
+
+
+def test_the_yaw_rate_term_changes_only_the_training_reward_by_its_formula():
+    """``train_yaw_rate_weight``: each slot's reward drops by w·(ω/ω_max)², ω read after the step (from the final
+    observation where the episode ended); refused for MAPPO, negative or non-finite weights."""
+    from sync_formation_env.observation import OBS_INDEX
+    from training.train import make_training_env
+    from training.vec_env import YawRatePenalty
+
+    common = dict(task="paper-vel-50ms-v0", mode="scratch", num_envs=2, norm_reward=False, norm_obs=False,
+                  train_episode_s=0.15, progress=False)  # fmt: skip
+    plain = make_training_env(TrainConfig(**common))
+    shaped = make_training_env(TrainConfig(**common, train_yaw_rate_weight=0.3))
+    assert isinstance(shaped.venv, YawRatePenalty) and shaped.venv.omega_ref == pytest.approx(4.0)
+    plain.reset(), shaped.reset()
+    act = np.tile([0.2, 0.8], (8, 1)).astype(np.float32)
+    ended = False
+    for _ in range(4):  # three steps a training episode: the fourth step's data comes from a reset environment
+        _, r0, done, infos = plain.step(act)
+        obs, r1, done1, infos1 = shaped.step(act)
+        omega = obs[:, OBS_INDEX["omega"]].astype(np.float64)
+        for k in np.flatnonzero(done1):
+            omega[k] = infos1[k]["terminal_observation"][OBS_INDEX["omega"]]
+            ended = True
+        assert np.all(np.abs(omega) > 0.1)  # the robots turn, so the term is not zero
+        np.testing.assert_allclose(r1, r0 - 0.3 * (omega / 4.0) ** 2, rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(done, done1)
+    assert ended
+    with pytest.raises(ValueError, match="train_yaw_rate_weight must be a finite number >= 0"):
+        TrainConfig(train_yaw_rate_weight=-1.0)
+    with pytest.raises(ValueError, match="does not take"):
+        TrainConfig(algo="mappo", task="paper-vel-50ms-v0", mode="scratch", batch_size=256, train_yaw_rate_weight=0.1)
+    with pytest.raises(ValueError, match="yaw-rate penalty needs"):
+        YawRatePenalty(plain.venv, float("nan"), 4.0)

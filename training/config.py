@@ -82,6 +82,12 @@ class TrainConfig:
         "(none: the task's); its slope is the same at every error, so a larger weight pays for settling to the "
         "last centimetre as much as for the start-up (bounded rewards only)",
     )
+    train_yaw_rate_weight: float | None = _f(
+        None,
+        "weight w of a term -w*(omega/omega_max)^2 added to each robot's training reward every step (omega_max: the "
+        "velocity interface's yaw-rate limit, 4 rad/s for the default robot), which makes turning on the spot cost "
+        "(none: no such term); a learner setting like train_sync_weight",
+    )
     seed: int = _f(0, "seed of the network initialisation and of the training environments")
     total_timesteps: int = _f(2_000_000, "training budget in robot-steps (one slot = one robot of one environment)")
     time_budget_s: float = _f(math.inf, "stop after this many seconds of wall-clock (inf: no limit)")
@@ -204,6 +210,7 @@ class TrainConfig:
         unsupported = {"train_sync_weight": self.train_sync_weight is not None,
                        "train_reward_scale": self.train_reward_scale is not None,
                        "train_far_field": self.train_far_field is not None,
+                       "train_yaw_rate_weight": self.train_yaw_rate_weight is not None,
                        "train_episode_s": math.isfinite(self.train_episode_s),
                        "stagger_starts": self.stagger_starts,
                        "target_kl": math.isfinite(self.target_kl)}  # fmt: skip
@@ -221,7 +228,8 @@ class TrainConfig:
             )
         # the training reward's own settings: finite, >= 0 (the scale > 0); the scale and the far field are
         # parameters of the bounded reward only
-        for name, positive in (("train_sync_weight", False), ("train_reward_scale", True), ("train_far_field", False)):
+        for name, positive in (("train_sync_weight", False), ("train_reward_scale", True), ("train_far_field", False),
+                               ("train_yaw_rate_weight", False)):  # fmt: skip
             v = getattr(self, name)
             if v is not None and (
                 isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0
@@ -331,7 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument(flag, type=int, nargs="+", default=default, help=help_)
         elif f.name == "algo":
             p.add_argument(flag, choices=ALGOS, default=default, help=help_)
-        elif f.name in ("log_std_init", "train_sync_weight", "train_reward_scale", "train_far_field"):
+        elif f.name in ("log_std_init", "train_sync_weight", "train_reward_scale", "train_far_field",
+                        "train_yaw_rate_weight"):  # fmt: skip
             p.add_argument(flag, type=float, default=None, help=help_)
         elif f.name == "learning_rate_schedule":
             p.add_argument(flag, choices=LR_SCHEDULES, default=default, help=help_)

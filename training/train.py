@@ -40,7 +40,7 @@ from sync_formation_env.vector import BatchedEnv
 from .config import TrainConfig, parse_args
 from .residual import OBS_RMS_FILE
 from .residual_env import ResidualBatchedEnv
-from .vec_env import SyncFormationVecEnv
+from .vec_env import SyncFormationVecEnv, YawRatePenalty
 
 __all__ = [
     "train",
@@ -103,8 +103,12 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
         env = ResidualBatchedEnv(
             batched, make_policy(cfg.base_policy, batched.config), cfg.alpha, cfg.observe_base_action, cfg.residual_hold
         )
-    venv = SyncFormationVecEnv(env)
+    venv: Any = SyncFormationVecEnv(env)
     seed_training_env(venv, cfg)
+    if cfg.train_yaw_rate_weight is not None:
+        venv = YawRatePenalty(
+            venv, cfg.train_yaw_rate_weight, batched.config.velocity_loop.limits(batched.config.robot)[1]
+        )
     normalised = VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
     if cfg.mirror_symmetry and cfg.norm_obs:  # statistics that commute with the mirror map (training.mirror_policy)
         from sync_formation_env.symmetry import mirror_observation_signs

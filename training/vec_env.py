@@ -27,17 +27,27 @@ so environment ``j`` is seeded with ``s + j`` (the PettingZoo environment's ``re
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+    VecEnvWrapper,
+)
 
 from sync_formation_env.engine import TERMINATION_REASONS
+from sync_formation_env.observation import OBS_INDEX
 from sync_formation_env.vector import EPISODE_KEYS, BatchedEnv, BatchedEnvLike
 
-__all__ = ["SyncFormationVecEnv", "make_vec_env", "make_task_vec_env"]
+__all__ = ["SyncFormationVecEnv", "YawRatePenalty", "make_vec_env", "make_task_vec_env"]
+
+_OMEGA = OBS_INDEX["omega"]  # the yaw-rate column of a slot's observation
 
 
 class SyncFormationVecEnv(VecEnv):
@@ -205,3 +215,33 @@ def make_task_vec_env(task: str | Any, num_envs: int, **kwargs: Any) -> SyncForm
 
     t = task if isinstance(task, Task) else make_task(task)
     return SyncFormationVecEnv(t.batched_env(num_envs, **kwargs))
+
+
+class YawRatePenalty(VecEnvWrapper):
+    """Adds ``−weight·(ω/omega_ref)²`` to every slot's reward each step: a learner's own shaping term
+    (``TrainConfig.train_yaw_rate_weight``), read from the observation's ``omega`` column after the step (the
+    final observation where an episode ended). Evaluation and the episode statistics keep the task's reward.
+
+    :param venv: the slot VecEnv (observations as the environment gives them, before any normalisation).
+    :param weight: ``w`` (finite, >= 0).
+    :param omega_ref: the yaw rate that costs ``w`` per step [rad/s] (> 0).
+    """
+
+    def __init__(self, venv: VecEnv, weight: float, omega_ref: float) -> None:
+        if not (math.isfinite(weight) and weight >= 0) or not (math.isfinite(omega_ref) and omega_ref > 0):
+            raise ValueError(
+                f"the yaw-rate penalty needs a finite weight >= 0 and omega_ref > 0, got {weight}, {omega_ref}"
+            )
+        super().__init__(venv)
+        self.weight, self.omega_ref = float(weight), float(omega_ref)
+
+    def reset(self) -> np.ndarray:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, done, infos = self.venv.step_wait()
+        omega = np.asarray(obs[:, _OMEGA], dtype=np.float64)
+        for k in np.flatnonzero(done):
+            omega[k] = infos[k]["terminal_observation"][_OMEGA]
+        penalty = self.weight * (omega / self.omega_ref) ** 2
+        return obs, (rewards - penalty).astype(np.float32), done, infos
