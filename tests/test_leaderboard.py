@@ -81,7 +81,7 @@ def test_the_acceptance_grid_is_part_of_the_measured_grid(tmp_path):
 
     measured = {cfg.name: cfg for cfg in configs("measured")}
     acceptance = configs("acceptance")
-    assert len(acceptance) == 30  # 6 cells x 5 seeds
+    assert len(acceptance) == 35  # 7 cells x 5 seeds
     for cfg in acceptance:
         assert measured.get(cfg.name) == cfg, cfg.name
     residual = [cfg for cfg in acceptance if cfg.mode == "residual"]
@@ -281,3 +281,16 @@ def test_learner_settings_scale_with_the_control_step():
     assert "sde_sample_freq" not in ippo.settings_for("velocity", 0.05)
     res = lb.LEARNERS["residual"].settings_for("torque", 0.005)  # a learner step spans the 10-step hold
     assert np.isclose(res["gamma"], 0.99) and "sde_sample_freq" not in res
+
+
+@pytest.mark.parametrize(
+    "mirror, plain, interface", [("ippo_mirror", "ippo", "velocity"), ("mappo_mirror", "mappo", "velocity")]
+)
+def test_a_mirror_learner_differs_from_its_plain_learner_in_the_mirror_alone(mirror, plain, interface):
+    """So that the rows of the two are a one-setting comparison (docs/leaderboard.md)."""
+    a = lb.LEARNERS[mirror].settings_for(interface, 0.05)
+    b = lb.LEARNERS[plain].settings_for(interface, 0.05)
+    assert a.pop("mirror_symmetry") is True and "mirror_symmetry" not in b
+    assert a == b
+    cell = lb.Cell("paper-vel-50ms-v0", mirror, (0,), 1000)
+    assert lb.trial_configs(cell, Path("unused"), "uncoupled")[0].mirror_symmetry

@@ -163,6 +163,24 @@ LEARNERS["mappo"] = Learner(
         "net_arch": [64, 64],
     },
 )
+# IPPO with the mirror-symmetric policy (training.mirror_policy): the `ippo` velocity settings, actor and critic averaged
+# over the robot's heading-reversal symmetry. Velocity tasks only: on torques `ippo` holds its noise with gSDE, whose
+# state-dependent noise the averaging does not cover. Probes (paper-vel-50ms-v0, training seeds 10 and 11, validation
+# episodes): 0.0504 and 0.0676 m against 0.0683 m for `ippo` on seed 10; the doubled forward pass makes it slower
+# (8.8-9.6 M robot-steps in 600 s against 12 M), so its cells budget 9 M, over which the learning rate decays
+LEARNERS["ippo_mirror"] = Learner(
+    "ippo_mirror",
+    "as ippo, the actor and critic averaged over the heading-reversal symmetry (equivariant mean, invariant value)",
+    {**LEARNERS["ippo"].settings, **LEARNERS["ippo"].per_interface["velocity"], "mirror_symmetry": True},
+    interfaces=("velocity",),
+)
+# MAPPO with its actor averaged over the same symmetry (training.mappo_policy; the critic, on the global state, as it
+# is): the `mappo` settings otherwise
+LEARNERS["mappo_mirror"] = Learner(
+    "mappo_mirror",
+    "as mappo, the actor averaged over the heading-reversal symmetry (equivariant Gaussian before the tanh)",
+    {**LEARNERS["mappo"].settings, "mirror_symmetry": True},
+)
 # the residual learner with its learning rate annealed linearly to 0 over the budget: in the constant-rate runs two
 # of five seeds on noisy peaked at 3.75-5 M robot-steps and then degraded; one probe (noisy, training seed 1,
 # validation episodes) ended at RMS e 0.052 m against 0.061 m at its best constant-rate checkpoint
@@ -238,6 +256,8 @@ def _grid_acceptance() -> list[Cell]:
         Cell("paper-vel-50ms-v0", "ippo", tuple(range(5)), 12_000_000, 600.0),
         Cell("paper-torque-5ms-v0", "ippo", tuple(range(5)), m20, 600.0),
         Cell("paper-vel-50ms-v0", "mappo", tuple(range(5)), m20, 600.0),
+        # 9 M: what the mirror-symmetric policy trains in the 10 minutes (two runs on two cores)
+        Cell("paper-vel-50ms-v0", "ippo_mirror", tuple(range(5)), 9_000_000, 600.0),
     ]
     # the residual learner starts at the law and its learning rate decays over its budget: 10 M robot-steps, in
     # which its five seeds end within 1 mm of each other (docs/leaderboard.md); the wall-clock cap only guards
@@ -311,6 +331,10 @@ def _grid_measured() -> list[Cell]:
         for k in range(5)
         for s in ("noisy", "mismatch")
     ]
+    # IPPO with the mirror-symmetric policy (the tenth sitting), as the acceptance grid has it
+    cells += [Cell("paper-vel-50ms-v0", "ippo_mirror", tuple(range(5)), 9_000_000, 600.0)]
+    # MAPPO with the mirror-averaged actor (the tenth sitting), as the `mappo` cells: 10 minutes a seed
+    cells += [Cell("paper-vel-50ms-v0", "mappo_mirror", tuple(range(5)), 20_000_000, 600.0)]
     return cells
 
 
