@@ -122,6 +122,12 @@ class TrainConfig:
         "symmetry (sync_formation_env.symmetry; training.mirror_policy), so that the policy drives backwards as it "
         "learns to drive forwards; the observation statistics are those of the observations and their mirror images",
     )
+    bound_loss_coef: float = _f(
+        0.0,
+        "PPO: weight of an auxiliary loss on the Gaussian's mean beyond the action limits, mean of "
+        "sum max(|mu|-1, 0)^2 (rl_games' bounds loss): a mean that drifted out, where every sample is clipped "
+        "and no advantage reaches it, is pulled back to the limit (training.bound_policy; 0: off)",
+    )
     n_steps: int = _f(128, "PPO: steps per slot per rollout")
     batch_size: int = _f(2048, "PPO: minibatch size; SAC: batch size")
     n_epochs: int = _f(5, "PPO: epochs per rollout")
@@ -153,6 +159,7 @@ class TrainConfig:
                 raise ValueError(f"{k} must be an integer >= 1, got {v!r}")
         self._check_exploration()
         self._check_mirror()
+        self._check_bound_loss()
         for k in ("seed", "learning_starts", "checkpoint_every", "sde_sample_freq"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -195,6 +202,18 @@ class TrainConfig:
                 "mirror_symmetry is a PPO or MAPPO option from scratch with Gaussian noise drawn every step (the "
                 f"residual's base action and gSDE's noise are not mirrored); got algo {self.algo!r}, mode "
                 f"{self.mode!r}, sde_sample_freq {self.sde_sample_freq!r}"
+            )
+
+    def _check_bound_loss(self) -> None:
+        """The bounds loss acts on the diagonal Gaussian of a PPO policy."""
+        c = self.bound_loss_coef
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not (0 <= c < math.inf):
+            raise ValueError(f"bound_loss_coef must be a finite number >= 0, got {c!r}")
+        if c and (self.algo != "ppo" or self.sde_sample_freq or self.squash_output):
+            raise ValueError(
+                "bound_loss_coef is a PPO option for the Gaussian with noise drawn every step (no gSDE, no squashed "
+                f"output); got algo {self.algo!r}, sde_sample_freq {self.sde_sample_freq!r}, squash_output "
+                f"{self.squash_output!r}"
             )
 
     def _check_mappo(self) -> None:

@@ -25,9 +25,10 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3.common.distributions import DiagGaussianDistribution, Distribution
-from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.torch_layers import FlattenExtractor
+
+from .bound_policy import BoundLossPolicy, attach_bound_loss
 
 __all__ = ["MirrorSymmetricPolicy", "MirroredRunningMeanStd"]
 
@@ -51,8 +52,9 @@ class MirroredRunningMeanStd(RunningMeanStd):
         super().update(np.concatenate([arr, arr * self.signs]))
 
 
-class MirrorSymmetricPolicy(ActorCriticPolicy):
-    """SB3's ``MlpPolicy`` averaged over the mirror map: an equivariant mean action and an invariant value.
+class MirrorSymmetricPolicy(BoundLossPolicy):
+    """SB3's ``MlpPolicy`` averaged over the mirror map: an equivariant mean action and an invariant value
+    (with the optional bounds loss of :class:`~training.bound_policy.BoundLossPolicy` on the averaged mean).
 
     :param obs_signs: ``(D,)`` ±1 mirror map of the (flat) observation, ``D`` its size.
     :param action_matrix: ``(A, A)`` matrix ``M_a`` of the action's mirror map (its own inverse).
@@ -112,7 +114,7 @@ class MirrorSymmetricPolicy(ActorCriticPolicy):
 
     def evaluate_actions(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
         latent_pi, latent_vf = self.mlp_extractor(self._pair(obs))
-        distribution = self._dist(self._mean(latent_pi))
+        distribution = self._dist(attach_bound_loss(self._mean(latent_pi), self.bound_loss_coef))
         return self._value(latent_vf), distribution.log_prob(actions), distribution.entropy()
 
     def get_distribution(self, obs: th.Tensor) -> Distribution:

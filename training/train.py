@@ -156,6 +156,10 @@ def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
     if cfg.algo == "ppo":
         policy: Any = "MlpPolicy"
         mirror: dict[str, Any] = {}
+        if cfg.bound_loss_coef:
+            from .bound_policy import BoundLossPolicy
+
+            policy, mirror = BoundLossPolicy, {"bound_loss_coef": cfg.bound_loss_coef}
         if cfg.mirror_symmetry:
             from sync_formation_env.symmetry import mirror_action_matrix, mirror_observation_signs
 
@@ -163,7 +167,7 @@ def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
 
             interface = venv.venv.batched_env.config.action_interface
             policy = MirrorSymmetricPolicy
-            mirror = dict(obs_signs=mirror_observation_signs().tolist(),
+            mirror.update(obs_signs=mirror_observation_signs().tolist(),
                           action_matrix=mirror_action_matrix(interface).tolist())  # fmt: skip
         model = PPO(
             policy, venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
