@@ -29,8 +29,10 @@ from .registry import load_policy
 from .rollout import run_episodes
 from .task_eval import SPLITS, add_episode_arguments, episode_batches, task_episodes
 
-__all__ = ["DEFAULT_EDGES", "error_profile", "main"]
+__all__ = ["DEFAULT_EDGES", "YAW_LIMIT_FRACTION", "error_profile", "main"]
 
+#: a robot counts as turning at the yaw-rate limit at |ω| >= this fraction of the velocity interface's ω_max
+YAW_LIMIT_FRACTION = 0.95
 #: window edges [s]: the start-up second, the next one, then the rest of the episode
 DEFAULT_EDGES: tuple[float, ...] = (0.0, 1.0, 2.0, 4.0)
 
@@ -61,12 +63,16 @@ def error_profile(
     :param edges: window starts [s], from 0, increasing; the last window runs to the end of the episode.
     :param max_episodes: the first ``K`` episodes of the split only.
     :returns: ``{"task", "policy", "split", "episodes", "pooled_rms_position_error", "time", "rms_over_time",
-        "windows": [{"start", "end", "mean_square", "share"}]}`` — ``pooled_rms_position_error`` is the RMS over
+        "windows": [{"start", "end", "mean_square", "share", "mean_abs_yaw_rate", "yaw_rate_at_limit_share"}]}`` —
+        ``pooled_rms_position_error`` is the RMS over
         robots, instants and episodes together (the leaderboard's ``rms_position_error`` is the mean over
         episodes of each episode's RMS: the two differ where episodes differ); ``rms_over_time`` is the RMS over robots and
         episodes at each recorded instant ``time`` (an episode that ended early counts until it ended; ``None`` where
         every episode had ended); a
-        window's ``share`` is its part of the summed square error (the shares add to 1).
+        window's ``share`` is its part of the summed square error (the shares add to 1); ``mean_abs_yaw_rate`` is the
+        mean |ω| [rad/s] of the robots in the window and ``yaw_rate_at_limit_share`` the share of robot-instants with
+        |ω| at :data:`YAW_LIMIT_FRACTION` of the yaw-rate limit or more (a robot spinning on the spot, or turning
+        as fast as it can).
     :raises ValueError: an unknown task, policy or split, or bad edges (not from 0, not increasing, or not inside
         the episode).
     """
@@ -80,12 +86,16 @@ def error_profile(
     steps = pairs[0][0].max_steps + 1  # recorded instants: the reset and every step
     time = np.arange(steps) * pairs[0][0].control_dt
     sq_sum, count = np.zeros(steps), np.zeros(steps)  # per instant: summed ‖e‖², robots × live episodes
+    w_sum, w_limit = np.zeros(steps), np.zeros(steps)  # per instant: summed |ω|, robots at the yaw-rate limit
     for cfg, seeds in episode_batches(pairs):
         tr = run_episodes(cfg, load_policy(policy, cfg), seeds, max_steps=cfg.max_steps)
         e2 = np.where(tr.valid[..., None], (tr.position_error**2).sum(-1), 0.0)  # (T, B, N)
         n = np.broadcast_to(tr.valid[..., None], e2.shape).sum(axis=(1, 2)).astype(float)
         sq_sum[: len(tr.time)] += e2.sum(axis=(1, 2))  # a batch whose episodes all ended early is shorter
         count[: len(tr.time)] += n
+        w = np.where(tr.valid[..., None], np.abs(tr.velocity[..., 1]), 0.0)
+        w_sum[: len(tr.time)] += w.sum(axis=(1, 2))
+        w_limit[: len(tr.time)] += (w >= YAW_LIMIT_FRACTION * cfg.velocity_loop.limits(cfg.robot)[1]).sum(axis=(1, 2))
     total = float(sq_sum.sum())
     windows = []
     for a, b in zip(bounds, (*bounds[1:], math.inf), strict=True):
@@ -95,6 +105,8 @@ def error_profile(
             "end": float(time[-1]) if math.isinf(b) else b,
             "mean_square": float(sq_sum[m].sum() / max(count[m].sum(), 1.0)),
             "share": float(sq_sum[m].sum() / total) if total > 0 else 0.0,
+            "mean_abs_yaw_rate": float(w_sum[m].sum() / max(count[m].sum(), 1.0)),
+            "yaw_rate_at_limit_share": float(w_limit[m].sum() / max(count[m].sum(), 1.0)),
         })  # fmt: skip
     rms_t = [math.sqrt(q / c) if c > 0 else None for q, c in zip(sq_sum, count, strict=True)]
     return {
@@ -157,6 +169,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for r in results:
         cells = [f"{w['mean_square']:.3g} m² ({w['share']:.0%})" for w in r["windows"]]
         print(f"| {r['policy']} | {r['pooled_rms_position_error']:.4f} | " + " | ".join(cells) + " |")
+    print()
+    print("| policy | " + " | ".join(f"{h}: mean |ω| [rad/s] (at the limit)" for h in heads) + " |")
+    print("|---" * (len(heads) + 1) + "|")
+    for r in results:
+        cells = [f"{w['mean_abs_yaw_rate']:.2f} ({w['yaw_rate_at_limit_share']:.0%})" for w in r["windows"]]
+        print(f"| {r['policy']} | " + " | ".join(cells) + " |")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)

@@ -35,6 +35,8 @@ class Trace:
     :param reason: ``(B,)`` int termination codes (``engine.TERMINATION_REASONS``).
     :param config: the settings the episodes ran with.
     :param seeds: ``(B,)`` the seeds.
+    :param velocity: ``(T, B, N, 2)`` the robots' forward speed v [m/s] and yaw rate ω [rad/s] (the true state;
+        ``None`` in traces made by hand).
     """
 
     time: np.ndarray
@@ -49,6 +51,7 @@ class Trace:
     reason: np.ndarray
     config: EnvConfig
     seeds: np.ndarray
+    velocity: np.ndarray | None = None
 
 
 def run_episodes(
@@ -72,7 +75,7 @@ def run_episodes(
     engine = Engine(config, B)
     res = engine.reset([np.random.default_rng(int(s)) for s in seeds_arr])
     policy.reset(B)
-    keys = ("position", "desired", "position_error", "sync_error", "torque")
+    keys = ("position", "desired", "position_error", "sync_error", "torque", "velocity")
     rec: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     rewards, valid, times = [], [], []
     alive = np.ones(B, dtype=bool)
@@ -85,6 +88,7 @@ def run_episodes(
         rec["position"].append(r.targets.q - r.errors.e)
         rec["sync_error"].append(r.errors.sync.copy())
         rec["torque"].append(torque)
+        rec["velocity"].append(engine.robot_state[..., 3:5].copy())
         rewards.append(reward)
         valid.append(alive.copy())
         times.append(float(r.time[0]))

@@ -71,3 +71,24 @@ def test_cli_writes_json_and_reports_bad_input(tmp_path, capsys):
                           cwd=ROOT, capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 2 and "edges must be finite and start at 0 s" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_the_yaw_rate_columns_see_a_spinning_robot(monkeypatch):
+    """A policy that commands the yaw-rate limit spins at about 4 rad/s from the first tenths of a second: the
+    profile's yaw-rate columns say so; the law turns only during its start-up."""
+    import evaluation.error_profile as ep
+
+    class Spin:
+        def reset(self, batch_size, env_ids=None):
+            self.b = batch_size
+
+        def __call__(self, obs):
+            return np.tile(np.float32([0.0, 1.0]), (obs.shape[0], obs.shape[1], 1))
+
+    law = error_profile(TASK, "uncoupled-cascade-scheduled", "validation", (0.0, 1.0, 2.0), max_episodes=1)
+    monkeypatch.setattr(ep, "load_policy", lambda name, cfg: Spin())
+    spin = error_profile(TASK, "spin", "validation", (0.0, 1.0, 2.0), max_episodes=1)
+    late = spin["windows"][2]
+    assert late["mean_abs_yaw_rate"] == pytest.approx(4.0, rel=0.01) and late["yaw_rate_at_limit_share"] == 1.0
+    assert law["windows"][0]["mean_abs_yaw_rate"] > 0.3  # the law turns its robots at the start
+    assert law["windows"][2]["mean_abs_yaw_rate"] < 0.1 and law["windows"][2]["yaw_rate_at_limit_share"] == 0.0
