@@ -45,6 +45,7 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
     "name",
     [
         "ippo_paper_vel",
+        "ippo_mirror_paper_vel",
         "ippo_paper_torque",
         "ippo_e5_paper_vel",
         "mappo_paper_vel",

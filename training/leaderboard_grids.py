@@ -179,6 +179,8 @@ LEARNERS["ippo_mirror"] = Learner(
 # pulls it back, and their robots spin at the limit all episode (docs/leaderboard.md). coef 1, fixed before any run:
 # the pull on a mean 0.7 beyond the limit (2·0.7 per sample) is then ~15x the noise on it from the clipped samples
 # (about 1/σ/√4096 = 0.09 for σ = 0.18 and minibatches of 4096); inside the limits the loss is zero
+# Probe (training seed 10, validation episodes): 0.0685 m against `ippo`'s 0.0683 m, its robots still spinning at the
+# limit; no grid cells
 LEARNERS["ippo_bound"] = Learner(
     "ippo_bound",
     "as ippo, with the bounds loss keeping the Gaussian's mean inside the action limits (coef 1)",
@@ -269,7 +271,6 @@ def _grid_acceptance() -> list[Cell]:
         Cell("paper-vel-50ms-v0", "mappo", tuple(range(5)), m20, 600.0),
         # 9 M: what the mirror-symmetric policy trains in the 10 minutes (two runs on two cores)
         Cell("paper-vel-50ms-v0", "ippo_mirror", tuple(range(5)), 9_000_000, 600.0),
-        Cell("paper-vel-50ms-v0", "ippo_bound", tuple(range(5)), 12_000_000, 600.0),
     ]
     # the residual learner starts at the law and its learning rate decays over its budget: 10 M robot-steps, in
     # which its five seeds end within 1 mm of each other (docs/leaderboard.md); the wall-clock cap only guards
@@ -345,8 +346,6 @@ def _grid_measured() -> list[Cell]:
     ]
     # IPPO with the mirror-symmetric policy (the tenth sitting), as the acceptance grid has it
     cells += [Cell("paper-vel-50ms-v0", "ippo_mirror", tuple(range(5)), 9_000_000, 600.0)]
-    # IPPO with the bounds loss on its Gaussian mean (the tenth sitting), as the acceptance grid has it
-    cells += [Cell("paper-vel-50ms-v0", "ippo_bound", tuple(range(5)), 12_000_000, 600.0)]
     return cells
 
 
