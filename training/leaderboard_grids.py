@@ -346,6 +346,8 @@ def _grid_measured() -> list[Cell]:
     ]
     # IPPO with the mirror-symmetric policy (the tenth sitting), as the acceptance grid has it
     cells += [Cell("paper-vel-50ms-v0", "ippo_mirror", tuple(range(5)), 9_000_000, 600.0)]
+    # MAPPO with the mirror-averaged actor, as the `mappo` cells (10 minutes a seed), 3 seeds: what the sitting had left
+    cells += [Cell("paper-vel-50ms-v0", "mappo_mirror", (0, 1, 2), 20_000_000, 600.0)]
     return cells
 
 

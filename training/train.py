@@ -149,32 +149,39 @@ class ActorWarmupSAC(SAC):
         return super()._sample_action(0, action_noise, n_envs)
 
 
+def _ppo_policy(cfg: TrainConfig, venv: VecNormalize) -> tuple[Any, dict[str, Any]]:
+    """SB3's ``MlpPolicy``, or the policy class the options ask for (the bounds loss, the mirror averaging, which
+    takes the bounds loss too), with its extra constructor arguments."""
+    if cfg.mirror_symmetry:
+        from sync_formation_env.symmetry import mirror_action_matrix, mirror_observation_signs
+
+        from .mirror_policy import MirrorSymmetricPolicy
+
+        interface = venv.venv.batched_env.config.action_interface
+        return MirrorSymmetricPolicy, {
+            "obs_signs": mirror_observation_signs().tolist(),
+            "action_matrix": mirror_action_matrix(interface).tolist(),
+            "bound_loss_coef": cfg.bound_loss_coef,
+        }
+    if cfg.bound_loss_coef:
+        from .bound_policy import BoundLossPolicy
+
+        return BoundLossPolicy, {"bound_loss_coef": cfg.bound_loss_coef}
+    return "MlpPolicy", {}
+
+
 def _make_model(cfg: TrainConfig, venv: VecNormalize) -> PPO | SAC:
     lr = cfg.learning_rate if cfg.learning_rate_schedule == "constant" else LinearSchedule(cfg.learning_rate, 0.0, 1.0)
     common = dict(learning_rate=lr, gamma=cfg.gamma, seed=cfg.seed, device="cpu", verbose=0,
                   tensorboard_log=str(cfg.run_dir / "tb"))  # fmt: skip
     if cfg.algo == "ppo":
-        policy: Any = "MlpPolicy"
-        mirror: dict[str, Any] = {}
-        if cfg.bound_loss_coef:
-            from .bound_policy import BoundLossPolicy
-
-            policy, mirror = BoundLossPolicy, {"bound_loss_coef": cfg.bound_loss_coef}
-        if cfg.mirror_symmetry:
-            from sync_formation_env.symmetry import mirror_action_matrix, mirror_observation_signs
-
-            from .mirror_policy import MirrorSymmetricPolicy
-
-            interface = venv.venv.batched_env.config.action_interface
-            policy = MirrorSymmetricPolicy
-            mirror.update(obs_signs=mirror_observation_signs().tolist(),
-                          action_matrix=mirror_action_matrix(interface).tolist())  # fmt: skip
+        policy, extra = _ppo_policy(cfg, venv)
         model = PPO(
             policy, venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
             gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
             target_kl=None if math.isinf(cfg.target_kl) else cfg.target_kl,
             policy_kwargs=dict(net_arch=dict(pi=list(cfg.net_arch), vf=list(cfg.net_arch)), log_std_init=cfg.log_std_init,
-                               squash_output=cfg.squash_output, **mirror),
+                               squash_output=cfg.squash_output, **extra),
             use_sde=cfg.sde_sample_freq > 0, sde_sample_freq=cfg.sde_sample_freq or -1, **common,
         )  # fmt: skip
         last = model.policy.action_net
