@@ -81,7 +81,7 @@ def test_the_acceptance_grid_is_part_of_the_measured_grid(tmp_path):
 
     measured = {cfg.name: cfg for cfg in configs("measured")}
     acceptance = configs("acceptance")
-    assert len(acceptance) == 35  # 7 cells x 5 seeds
+    assert len(acceptance) == 40  # 8 cells x 5 seeds
     for cfg in acceptance:
         assert measured.get(cfg.name) == cfg, cfg.name
     residual = [cfg for cfg in acceptance if cfg.mode == "residual"]

@@ -271,6 +271,7 @@ def _grid_acceptance() -> list[Cell]:
         Cell("paper-vel-50ms-v0", "mappo", tuple(range(5)), m20, 600.0),
         # 9 M: what the mirror-symmetric policy trains in the 10 minutes (two runs on two cores)
         Cell("paper-vel-50ms-v0", "ippo_mirror", tuple(range(5)), 9_000_000, 600.0),
+        Cell("paper-vel-50ms-v0", "mappo_mirror", tuple(range(5)), m20, 600.0),
     ]
     # the residual learner starts at the law and its learning rate decays over its budget: 10 M robot-steps, in
     # which its five seeds end within 1 mm of each other (docs/leaderboard.md); the wall-clock cap only guards
@@ -346,8 +347,9 @@ def _grid_measured() -> list[Cell]:
     ]
     # IPPO with the mirror-symmetric policy (the tenth sitting), as the acceptance grid has it
     cells += [Cell("paper-vel-50ms-v0", "ippo_mirror", tuple(range(5)), 9_000_000, 600.0)]
-    # MAPPO with the mirror-averaged actor, as the `mappo` cells (10 minutes a seed), 3 seeds: what the sitting had left
-    cells += [Cell("paper-vel-50ms-v0", "mappo_mirror", (0, 1, 2), 20_000_000, 600.0)]
+    # MAPPO with the mirror-averaged actor, as the `mappo` cells (10 minutes a seed): seeds 0-2 through Tune, 3-4 by
+    # the grid's own configurations outside it, beside seed 2 and then alone, and taken up by the resumed grid
+    cells += [Cell("paper-vel-50ms-v0", "mappo_mirror", tuple(range(5)), 20_000_000, 600.0)]
     return cells
 
 
