@@ -194,7 +194,7 @@ class TrainConfig:
             )
 
     def _check_mirror(self) -> None:
-        """The mirror-symmetric policy is a PPO policy from scratch with the plain diagonal Gaussian."""
+        """The mirror averaging is for PPO (the plain diagonal Gaussian, no gSDE) or MAPPO, from scratch."""
         if not isinstance(self.mirror_symmetry, bool):
             raise ValueError(f"mirror_symmetry must be True or False, got {self.mirror_symmetry!r}")
         if self.mirror_symmetry and (self.algo == "sac" or self.mode != "scratch" or self.sde_sample_freq):

@@ -8,8 +8,9 @@ stable-baselines3's MLP actor-critic made exactly equivariant by averaging over 
 
 with ``f`` and ``g`` the usual actor and critic networks, so ``mean(M o) = M_a mean(o)`` and
 ``V(M o) = V(o)`` for any weights. What the policy learns driving forwards it knows driving backwards,
-without having to find out that reversing works (from-scratch IPPO turns its robots round instead:
-docs/leaderboard.md). The Gaussian's state-independent standard deviation is left as it is.
+without having to find out that reversing works. (On ``paper-vel-50ms-v0`` that did not change IPPO's result:
+its robots spin rather than turn round; docs/leaderboard.md, "The learned robots spin".) The Gaussian's
+state-independent standard deviation is left as it is.
 
 The observations reach the policy normalised (VecNormalize). ``M`` commutes with that normalisation
 only if the flipped columns have mean 0, so the statistics are those of the observations together
