@@ -11,8 +11,9 @@ robots spin at the limit for the whole episode (docs/leaderboard.md). The loss
 
 (the bounds loss of rl_games' PPO, with the bound at the limit itself) is zero inside the box and pulls a mean
 that left it back to the limit, where samples fall on both sides again. It is added to SB3's PPO loss exactly,
-through a gradient hook on ``μ`` in :meth:`BoundLossPolicy.evaluate_actions` (called by PPO's update only), so
-SB3's update itself is not copied or changed; the rollouts and the deterministic action are untouched.
+through a gradient hook on ``μ`` where the policy builds its distribution (the hook is attached only where gradients
+are taken, i.e. in PPO's update), so SB3's update itself is not copied or changed; the rollouts and the
+deterministic action are untouched.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from __future__ import annotations
 from typing import Any
 
 import torch as th
-from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.distributions import DiagGaussianDistribution, Distribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 __all__ = ["BoundLossPolicy", "attach_bound_loss"]
@@ -64,11 +65,8 @@ class BoundLossPolicy(ActorCriticPolicy):
         data.update(bound_loss_coef=self.bound_loss_coef)
         return data
 
-    def evaluate_actions(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
+    def _get_action_dist_from_latent(self, latent_pi: th.Tensor) -> Distribution:
         if not self.bound_loss_coef:
-            return super().evaluate_actions(obs, actions)
-        features = self.extract_features(obs)
-        latent_pi, latent_vf = self.mlp_extractor(features)
-        mean = attach_bound_loss(self.action_net(latent_pi), self.bound_loss_coef)
-        distribution = self.action_dist.proba_distribution(mean, self.log_std)
-        return self.value_net(latent_vf), distribution.log_prob(actions), distribution.entropy()
+            return super()._get_action_dist_from_latent(latent_pi)
+        mean = attach_bound_loss(self.action_net(latent_pi), self.bound_loss_coef)  # a no-op outside gradient mode
+        return self.action_dist.proba_distribution(mean, self.log_std)

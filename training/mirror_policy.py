@@ -104,7 +104,8 @@ class MirrorSymmetricPolicy(BoundLossPolicy):
         return 0.5 * (v[:n] + v[n:])
 
     def _dist(self, mean: th.Tensor) -> Distribution:
-        return self.action_dist.proba_distribution(mean, self.log_std)
+        # the bounds loss's hook is attached only where gradients are taken (PPO's update)
+        return self.action_dist.proba_distribution(attach_bound_loss(mean, self.bound_loss_coef), self.log_std)
 
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         latent_pi, latent_vf = self.mlp_extractor(self._pair(obs))
@@ -115,7 +116,7 @@ class MirrorSymmetricPolicy(BoundLossPolicy):
 
     def evaluate_actions(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
         latent_pi, latent_vf = self.mlp_extractor(self._pair(obs))
-        distribution = self._dist(attach_bound_loss(self._mean(latent_pi), self.bound_loss_coef))
+        distribution = self._dist(self._mean(latent_pi))
         return self._value(latent_vf), distribution.log_prob(actions), distribution.entropy()
 
     def get_distribution(self, obs: th.Tensor) -> Distribution:
