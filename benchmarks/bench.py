@@ -45,6 +45,8 @@ from sync_formation_env.env import SyncFormationEnv
 from sync_formation_env.scenarios import make_config
 from sync_formation_env.vector import BatchedEnv
 
+from . import cpu_model
+
 __all__ = ["BenchSettings", "run_benchmark", "main"]
 
 _POOL = 64  # pre-drawn random action sets, cycled
@@ -316,7 +318,7 @@ def _machine() -> dict[str, Any]:
         "python": platform.python_version(),
         "numpy": np.__version__,
         "cpu_count": os.cpu_count(),
-        "processor": platform.processor() or platform.machine(),
+        "processor": cpu_model(),
         "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
     }
 

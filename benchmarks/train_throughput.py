@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
+import os
 import tempfile
 import time
 from typing import Any
 
 from sync_formation_env._cli import DefaultsHelpFormatter
+
+from . import cpu_model
 
 __all__ = ["measure", "main"]
 
@@ -94,7 +96,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.steps < 1 or args.n_epochs < 1 or any(n < 1 for n in args.num_envs):
         p.error("--steps, --n-epochs and --num-envs must be >= 1")
     rows = [measure(args.task, n, args.steps, args.n_steps, args.batch_size, args.n_epochs) for n in args.num_envs]
-    print(f"CPU: {platform.processor() or platform.machine()}")
+    print(f"CPU: {cpu_model()} ({os.cpu_count()} cores)")
     print(f"n_steps {args.n_steps}, batch {args.batch_size}, epochs {args.n_epochs}")
     print("| num_envs | robot-steps/s | env | updates | collect (policy, SB3) |\n|---|---|---|---|---|")
     for r in rows:

@@ -61,3 +61,16 @@ def test_train_throughput_rejects_bad_sizes(capsys):
     with pytest.raises(SystemExit):
         train_throughput.main(["--n-epochs", "0"])
     assert "--n-epochs" in capsys.readouterr().err
+
+
+def test_cpu_model_names_the_cpu_from_cpuinfo():
+    """Benchmark reports name the CPU: on Linux its model name line, not only the architecture."""
+    from pathlib import Path
+
+    from benchmarks import cpu_model
+
+    name = cpu_model()
+    assert isinstance(name, str) and name
+    info = Path("/proc/cpuinfo")
+    if info.exists() and "model name" in info.read_text():
+        assert name in info.read_text()
