@@ -1,6 +1,7 @@
 """The leaderboard protocol: best analytic law on validation, checkpoint selection on validation,
 one test evaluation, aggregation over training seeds, and the output files (marl-eval schema)."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -294,3 +295,22 @@ def test_a_mirror_learner_differs_from_its_plain_learner_in_the_mirror_alone(mir
     assert a == b
     cell = lb.Cell("paper-vel-50ms-v0", mirror, (0,), 1000)
     assert lb.trial_configs(cell, Path("unused"), "uncoupled")[0].mirror_symmetry
+
+
+def test_the_budget_grid_spends_the_goals_whole_budget(tmp_path):
+    """The `budget` grid trains the from-scratch velocity learners at 20 M robot-steps within 10 minutes, 5 seeds
+    each; its `mappo_mirror` runs are the acceptance grid's (same names, same configurations), its `ippo_mirror`
+    runs differ from the acceptance grid's in the budget alone (over which their learning rate decays)."""
+    best = "uncoupled-cascade-scheduled"
+    budget = [cfg for c in lb.GRIDS["budget"]() for cfg in lb.trial_configs(c, tmp_path, best)]
+    acceptance = {cfg.name: cfg for c in lb.GRIDS["acceptance"]() for cfg in lb.trial_configs(c, tmp_path, best)}
+    assert len(budget) == 10 and {c.seed for c in budget} == set(range(5))
+    assert all(c.total_timesteps == 20_000_000 and c.time_budget_s == 600.0 for c in budget)
+    for cfg in budget:
+        other = acceptance[cfg.name]
+        if cfg.name.startswith("mappo_mirror"):
+            assert cfg == other
+        else:
+            assert cfg.learning_rate_schedule == "linear" and other.total_timesteps == 9_000_000
+            assert dataclasses.replace(other, total_timesteps=cfg.total_timesteps,
+                                       checkpoint_every=cfg.checkpoint_every, log_every=cfg.log_every) == cfg  # fmt: skip

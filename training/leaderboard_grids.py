@@ -353,13 +353,32 @@ def _grid_measured() -> list[Cell]:
     return cells
 
 
+def _grid_budget() -> list[Cell]:
+    """The from-scratch learners on ``paper-vel-50ms-v0`` at the 1.5x goal's whole budget: 20 M robot-steps, the
+    learning rate (where it decays) over all of them, within 10 minutes a seed — a grid for a CPU on which 20 M
+    fit the 10 minutes. On the machine of the `measured` grid they do not (two runs on its two cores train about
+    12 M in 600 s), which is why `measured` and `acceptance` budget IPPO 12 M and `ippo_mirror` 9 M; on a faster
+    one (docs/leaderboard.md, "The whole budget") `ippo_mirror` trains 20 M in about 8 minutes and `mappo_mirror`
+    about 17 M in its 10. Every cell is the learner as it is, 5 seeds; its `mappo_mirror` cell is the acceptance
+    grid's. `ippo` and `mappo` are not in it: one `ippo` probe at 20 M (training seed 10) ended where it was at
+    12 M on validation."""
+    m20 = 20_000_000
+    return [Cell("paper-vel-50ms-v0", name, tuple(range(5)), m20, 600.0) for name in FROM_SCRATCH_VELOCITY]
+
+
+#: the from-scratch learners of the `budget` grid, in the order it trains them
+FROM_SCRATCH_VELOCITY: tuple[str, ...] = ("ippo_mirror", "mappo_mirror")
+
+
 #: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about ten hours
 #: on two cores), ``acceptance`` (the rows the benchmark's goals are judged on: 5 seeds, 10 minutes a seed),
-#: ``full`` (every task × every learner that fits it)
+#: ``full`` (every task × every learner that fits it), ``budget`` (the from-scratch learners at 20 M robot-steps
+#: within 10 minutes, for a CPU where that fits)
 GRIDS: dict[str, Any] = {
     # one rollout of the ippo learner (128 environments × 4 robots × 32 steps), so 8 checkpoints, as in a real run
     "smoke": lambda: [Cell("paper-vel-50ms-v0", "ippo", (0, 1), 16_384)],
     "measured": _grid_measured,
     "acceptance": _grid_acceptance,
     "full": _grid_full,
+    "budget": _grid_budget,
 }
