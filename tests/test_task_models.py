@@ -46,10 +46,12 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
     [
         "ippo_paper_vel",
         "ippo_mirror_paper_vel",
+        "ippo_mirror_paper_vel_20m",
         "ippo_paper_torque",
         "ippo_e5_paper_vel",
         "mappo_paper_vel",
         "mappo_mirror_paper_vel",
+        "mappo_mirror_paper_vel_20m",
         "residual_annealed_noisy_5ms",
         "residual_annealed_mismatch_5ms",
         "residual_annealed_slippery_5ms",
