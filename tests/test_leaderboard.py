@@ -299,15 +299,16 @@ def test_a_mirror_learner_differs_from_its_plain_learner_in_the_mirror_alone(mir
 
 def test_the_budget_grid_spends_the_goals_whole_budget(tmp_path):
     """The `budget` grid trains the from-scratch velocity learners at 20 M robot-steps within 10 minutes, 5 seeds
-    each; its `mappo_mirror` runs are the acceptance grid's (same names, same configurations), its `ippo_mirror`
+    each (10 for `ippo_mirror`); its `mappo_mirror` runs are the acceptance grid's (same names, same configurations), its `ippo_mirror`
     runs differ from the acceptance grid's in the budget alone (over which their learning rate decays)."""
     best = "uncoupled-cascade-scheduled"
     budget = [cfg for c in lb.GRIDS["budget"]() for cfg in lb.trial_configs(c, tmp_path, best)]
     acceptance = {cfg.name: cfg for c in lb.GRIDS["acceptance"]() for cfg in lb.trial_configs(c, tmp_path, best)}
-    assert len(budget) == 10 and {c.seed for c in budget} == set(range(5))
+    assert len(budget) == 15 and {c.seed for c in budget} == set(range(10))
     assert all(c.total_timesteps == 20_000_000 and c.time_budget_s == 600.0 for c in budget)
     for cfg in budget:
-        other = acceptance[cfg.name]
+        other = acceptance[cfg.name.replace(f"_s{cfg.seed}", "_s0")]  # the acceptance grid has seeds 0-4
+        other = dataclasses.replace(other, seed=cfg.seed, name=cfg.name)
         if cfg.name.startswith("mappo_mirror"):
             assert cfg == other
         else:

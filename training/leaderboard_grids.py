@@ -359,15 +359,14 @@ def _grid_budget() -> list[Cell]:
     fit the 10 minutes. On the machine of the `measured` grid they do not (two runs on its two cores train about
     12 M in 600 s), which is why `measured` and `acceptance` budget IPPO 12 M and `ippo_mirror` 9 M; on a faster
     one (docs/leaderboard.md, "The whole budget") `ippo_mirror` trains 20 M in about 8 minutes and `mappo_mirror`
-    about 17 M in its 10. Every cell is the learner as it is, 5 seeds; its `mappo_mirror` cell is the acceptance
-    grid's. `ippo` and `mappo` are not in it: one `ippo` probe at 20 M (training seed 10) ended where it was at
+    about 17 M in its 10. Every cell is the learner as it is; its `mappo_mirror` cell is the acceptance
+    grid's; `ippo_mirror` has 10 seeds. `ippo` and `mappo` are not in it: one `ippo` probe at 20 M (training seed 10) ended where it was at
     12 M on validation."""
     m20 = 20_000_000
-    return [Cell("paper-vel-50ms-v0", name, tuple(range(5)), m20, 600.0) for name in FROM_SCRATCH_VELOCITY]
-
-
-#: the from-scratch learners of the `budget` grid, in the order it trains them
-FROM_SCRATCH_VELOCITY: tuple[str, ...] = ("ippo_mirror", "mappo_mirror")
+    # ippo_mirror's mean over its first 5 seeds came out at 1.49x with a 95 % interval of 1.29-1.69x: seeds 5-9 were
+    # added to narrow it, decided before they ran and reported whatever they gave
+    return [Cell("paper-vel-50ms-v0", "ippo_mirror", tuple(range(10)), m20, 600.0),
+            Cell("paper-vel-50ms-v0", "mappo_mirror", tuple(range(5)), m20, 600.0)]  # fmt: skip
 
 
 #: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about ten hours
