@@ -1,12 +1,17 @@
-"""Recorded trajectories: the environment reproduces them bit for bit.
+"""Recorded trajectories: the environment reproduces them — bit for bit where the recording was made, to rounding elsewhere.
 
 Each configuration of :data:`CASES` (every robustness option, both integrators, a frame skip, the
 velocity interface, both reward kinds, ``B = 1`` and ``B > 1``, the PettingZoo face, the synchronous
 controller in the loop) is run for a fixed number of steps with fixed actions, and every array it
-returns — observations, rewards, end flags, the numeric infos and the physical state — is compared with
-its exact bytes (sha256, with shape and dtype) against the recording in
-``tests/data/recorded_trajectories.json``; a mismatch names each array that changed and its sum then and
-now. ``--record --arrays DIR`` also writes the arrays themselves (``.npz``) for a step-by-step diff. A refactor that
+returns — observations, rewards, end flags, the numeric infos and the physical state — is compared
+against the recording in ``tests/data/recorded_trajectories.json``: shape and dtype always; the exact
+bytes (sha256) of every discrete array (end flags, termination reasons, reset masks); and for floating-point
+arrays either their exact bytes or, where those differ, their sum, their summed magnitude and
+:data:`PROBES` values at fixed positions to within :data:`RTOL` of their magnitude (plus :data:`ATOL`).
+NumPy's vectorised math differs in the last bits between CPUs (AVX-512 and AVX2 paths, measured: relative
+differences of at most 5e-16 in the sums, on quantities such as position errors whose values cancel to
+1e-13), so bytes only reproduce on the kind of CPU they were recorded on; a change of behaviour moves
+results by far more than rounding. A mismatch names each array that changed and its sum then and now. ``--record --arrays DIR`` also writes the arrays themselves (``.npz``) for a step-by-step diff. A refactor that
 keeps behaviour must keep these; a change that alters behaviour on purpose records them again with
 
     python tests/test_recorded_trajectories.py --record
@@ -17,6 +22,7 @@ and says why in its commit (a task's behaviour changing also needs a new task ve
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import math
@@ -144,12 +150,41 @@ def record_case(name: str) -> dict[str, np.ndarray]:
     return _parallel(name) if CASES[name][3] == "parallel" else _batched(name)
 
 
+#: values recorded per floating-point array, at evenly spaced positions of the flattened array
+PROBES = 64
+#: tolerance of a floating-point array whose bytes differ: relative to its magnitude, and absolute (per element)
+RTOL, ATOL = 1e-9, 1e-12
+
+
 def digest(a: np.ndarray) -> dict[str, object]:
-    """What is recorded of one array: its exact bytes (sha256), shape, dtype and (for a readable diff) sum."""
+    """What is recorded of one array: its exact bytes (sha256), shape, dtype, sum and summed magnitude, and
+    :data:`PROBES` of its values (``None`` for NaN) at evenly spaced positions."""
     a = np.ascontiguousarray(a)
-    total = float(np.nansum(a.astype(np.float64))) if a.dtype.kind in "fbiu" else 0.0
+    x = a.astype(np.float64).ravel() if a.dtype.kind in "fbiu" else np.zeros(0)
+    idx = np.unique(np.linspace(0, x.size - 1, min(PROBES, x.size)).round().astype(int)) if x.size else []
     return {"sha256": hashlib.sha256(a.tobytes()).hexdigest(), "shape": list(a.shape), "dtype": a.dtype.str,
-            "sum": total}  # fmt: skip
+            "sum": float(np.nansum(x)), "abs_sum": float(np.nansum(np.abs(x))),
+            "probe": [None if math.isnan(v) else float(v) for v in x[idx]]}  # fmt: skip
+
+
+def _same(now: dict[str, object], want: dict[str, object]) -> bool:
+    """Whether an array reproduces its recording: same shape and dtype, and the same bytes — or, for a
+    floating-point array, sums and probe values within rounding (module docstring)."""
+    if now["shape"] != want["shape"] or now["dtype"] != want["dtype"]:
+        return False
+    if now["sha256"] == want["sha256"]:
+        return True
+    if np.dtype(str(want["dtype"])).kind != "f":  # discrete outcomes must be identical
+        return False
+    n = math.prod(want["shape"])  # type: ignore[arg-type]
+    if not math.isclose(now["sum"], want["sum"], rel_tol=0.0,  # type: ignore[arg-type]
+                        abs_tol=RTOL * float(want["abs_sum"]) + ATOL * n):  # type: ignore[arg-type]  # fmt: skip
+        return False
+    if not math.isclose(now["abs_sum"], want["abs_sum"], rel_tol=RTOL, abs_tol=ATOL * n):  # type: ignore[arg-type]
+        return False
+    a = np.array([np.nan if v is None else v for v in now["probe"]], dtype=float)  # type: ignore[union-attr]
+    b = np.array([np.nan if v is None else v for v in want["probe"]], dtype=float)  # type: ignore[union-attr]
+    return a.shape == b.shape and bool(np.allclose(a, b, rtol=RTOL, atol=ATOL, equal_nan=True))
 
 
 def _recorded() -> dict[str, dict[str, dict[str, object]]]:
@@ -164,13 +199,32 @@ def test_there_are_enough_cases_and_each_is_recorded():
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_recorded_trajectory_is_reproduced_bit_for_bit(name):
+def test_recorded_trajectory_is_reproduced(name):
     want = _recorded()[name]
     now = {k: digest(v) for k, v in record_case(name).items()}
     assert set(now) == set(want), f"{name}: arrays {sorted(now)} vs recorded {sorted(want)}"
     changed = [f"{k} (sum {want[k]['sum']!r} -> {now[k]['sum']!r}, shape {want[k]['shape']} -> {now[k]['shape']})"
-               for k in sorted(want) if now[k]["sha256"] != want[k]["sha256"] or now[k]["dtype"] != want[k]["dtype"]]  # fmt: skip
-    assert not changed, f"{name}: not reproduced bit for bit: " + "; ".join(changed)
+               for k in sorted(want) if not _same(now[k], want[k])]  # fmt: skip
+    assert not changed, f"{name}: not reproduced: " + "; ".join(changed)
+
+
+def test_the_rounding_tolerance_still_catches_a_change_of_behaviour():
+    """A negative control: a small physical change — the robots' bodies 0.1 % heavier — is far outside the
+    tolerance that lets last-bit differences between CPUs through, and one flipped bit of a float is inside it."""
+    arrays = record_case("paper_rk4_B1")
+    want = {k: digest(v) for k, v in arrays.items()}
+    nudged = arrays["position_error"].copy()
+    nudged.view(np.uint64).flat[7] ^= 1  # the last bit of one value
+    assert _same(digest(nudged), want["position_error"])
+    base = make_config("paper")
+    heavier = dataclasses.replace(base.robot, body_mass=base.robot.body_mass * 1.001)
+    CASES["_heavier"] = (_cfg(robot=heavier), 1, 120, "random")
+    try:
+        moved = record_case("_heavier")
+    finally:
+        del CASES["_heavier"]
+    assert not _same(digest(moved["pose"]), want["pose"])
+    assert not _same(digest(moved["position_error"]), want["position_error"])
 
 
 def test_the_cases_exercise_what_they_name():
