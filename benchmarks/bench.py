@@ -45,7 +45,13 @@ from sync_formation_env.env import SyncFormationEnv
 from sync_formation_env.scenarios import make_config
 from sync_formation_env.vector import BatchedEnv
 
-from . import cpu_model
+try:  # bench.py also runs as a script by path (benchmarks.bench_compare), under another checkout's package root
+    from benchmarks import cpu_model
+except ImportError:  # that checkout's benchmarks package predates cpu_model
+
+    def cpu_model() -> str:
+        return platform.processor() or platform.machine()
+
 
 __all__ = ["BenchSettings", "run_benchmark", "main"]
 
