@@ -174,8 +174,8 @@ def _same(now: dict[str, object], want: dict[str, object]) -> bool:
         return False
     if now["sha256"] == want["sha256"]:
         return True
-    if np.dtype(str(want["dtype"])).kind != "f":  # discrete outcomes must be identical
-        return False
+    if np.dtype(str(want["dtype"])).kind != "f" or not math.isfinite(float(want["abs_sum"])):  # type: ignore[arg-type]
+        return False  # discrete outcomes, and arrays with infinities, must be identical
     n = math.prod(want["shape"])  # type: ignore[arg-type]
     if not math.isclose(now["sum"], want["sum"], rel_tol=0.0,  # type: ignore[arg-type]
                         abs_tol=RTOL * float(want["abs_sum"]) + ATOL * n):  # type: ignore[arg-type]  # fmt: skip
