@@ -28,6 +28,7 @@ import json
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -156,7 +157,7 @@ PROBES = 64
 RTOL, ATOL = 1e-9, 1e-12
 
 
-def digest(a: np.ndarray) -> dict[str, object]:
+def digest(a: np.ndarray) -> dict[str, Any]:
     """What is recorded of one array: its exact bytes (sha256), shape, dtype, sum and summed magnitude, and
     :data:`PROBES` of its values (``None`` for NaN) at evenly spaced positions."""
     a = np.ascontiguousarray(a)
@@ -167,23 +168,22 @@ def digest(a: np.ndarray) -> dict[str, object]:
             "probe": [None if math.isnan(v) else float(v) for v in x[idx]]}  # fmt: skip
 
 
-def _same(now: dict[str, object], want: dict[str, object]) -> bool:
+def _same(now: dict[str, Any], want: dict[str, Any]) -> bool:
     """Whether an array reproduces its recording: same shape and dtype, and the same bytes — or, for a
     floating-point array, sums and probe values within rounding (module docstring)."""
     if now["shape"] != want["shape"] or now["dtype"] != want["dtype"]:
         return False
     if now["sha256"] == want["sha256"]:
         return True
-    if np.dtype(str(want["dtype"])).kind != "f" or not math.isfinite(float(want["abs_sum"])):  # type: ignore[arg-type]
+    if np.dtype(want["dtype"]).kind != "f" or not math.isfinite(want["abs_sum"]):
         return False  # discrete outcomes, and arrays with infinities, must be identical
-    n = math.prod(want["shape"])  # type: ignore[arg-type]
-    if not math.isclose(now["sum"], want["sum"], rel_tol=0.0,  # type: ignore[arg-type]
-                        abs_tol=RTOL * float(want["abs_sum"]) + ATOL * n):  # type: ignore[arg-type]  # fmt: skip
+    n = math.prod(want["shape"])
+    if not math.isclose(now["sum"], want["sum"], rel_tol=0.0, abs_tol=RTOL * want["abs_sum"] + ATOL * n):
         return False
-    if not math.isclose(now["abs_sum"], want["abs_sum"], rel_tol=RTOL, abs_tol=ATOL * n):  # type: ignore[arg-type]
+    if not math.isclose(now["abs_sum"], want["abs_sum"], rel_tol=RTOL, abs_tol=ATOL * n):
         return False
-    a = np.array([np.nan if v is None else v for v in now["probe"]], dtype=float)  # type: ignore[union-attr]
-    b = np.array([np.nan if v is None else v for v in want["probe"]], dtype=float)  # type: ignore[union-attr]
+    a = np.array([np.nan if v is None else v for v in now["probe"]], dtype=float)
+    b = np.array([np.nan if v is None else v for v in want["probe"]], dtype=float)
     return a.shape == b.shape and bool(np.allclose(a, b, rtol=RTOL, atol=ATOL, equal_nan=True))
 
 
