@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -263,3 +264,48 @@ def test_a_mirror_symmetric_mappo_actor_is_equivariant_after_training_and_reload
         MappoConfig(task=TASK, mirror_symmetry=1)
     with pytest.raises(ValueError, match="symmetric action limits"):
         build_actor(4, np.zeros(29), np.ones(29), [0, -1], [1, 1], mirror_interface="velocity")
+
+
+def test_the_potential_shaping_telescopes_and_reads_the_position_error():
+    """``potential_shaping``: per robot ``c(‖e_t‖ − γ‖e_t+1‖)``, whose discounted sum over an episode is
+    ``Φ(s_0)·… − γ^T Φ(s_T)`` with ``Φ = −c‖e‖`` (a reduced error pays, the path between does not matter), read
+    from the observation's position-error columns, whose norm is the engine's ‖e_i‖."""
+    from training.mappo import E_COLUMNS, potential_shaping
+
+    rng = np.random.default_rng(3)
+    e = torch.as_tensor(rng.normal(size=(11, 4, 2)))  # 10 steps of 4 robots
+    c, gamma = 10.0, 0.99
+    f = potential_shaping(e[:-1], e[1:], gamma, c)
+    assert f.shape == (10, 4, 1)
+    disc = gamma ** torch.arange(10, dtype=e.dtype).reshape(10, 1, 1)
+    phi = -c * e.norm(dim=-1, keepdim=True)
+    torch.testing.assert_close((disc * f).sum(0), gamma**10 * phi[-1] - phi[0])
+    small, large = torch.tensor([[0.1, 0.0]]), torch.tensor([[1.0, 0.0]])
+    assert float(potential_shaping(large, small, 1.0, c)) == pytest.approx(9.0)  # closing 0.9 m pays c·0.9
+    assert float(potential_shaping(small, large, 1.0, c)) == pytest.approx(-9.0)
+    env = make_task(TASK).batched_env(2)
+    obs, info = env.reset(seed=11)
+    obs, *_, info = env.step(_actions(np.random.default_rng(0), 2, 4))
+    np.testing.assert_allclose(np.linalg.norm(obs[..., E_COLUMNS], axis=-1),
+                               np.linalg.norm(info["position_error"], axis=-1), rtol=1e-6)  # fmt: skip
+
+
+def test_potential_shaping_changes_the_training_signal(tmp_path):
+    """The same seed trains the same twice (the control), and with the shaping on its critic fits other returns;
+    the configuration checks the weight."""
+    from training.config import TrainConfig
+    from training.mappo_run import mappo_config
+
+    losses = {}
+    for name, c in (("a", 0.0), ("b", 0.0), ("shaped", 10.0)):
+        run = train(_smoke_cfg(tmp_path, name=name, total_timesteps=400, potential_shaping=c))
+        losses[name] = float(next(csv.DictReader((run / "progress.csv").open()))["loss_critic"])
+    assert losses["a"] == losses["b"]
+    assert losses["shaped"] != losses["a"]
+    assert mappo_config(TrainConfig(algo="mappo", task=TASK, mode="scratch", batch_size=256,
+                                    potential_shaping=5.0)).potential_shaping == 5.0  # fmt: skip
+    for bad in (-1.0, math.inf, math.nan, True):
+        with pytest.raises(ValueError, match="potential_shaping must be a finite number >= 0"):
+            MappoConfig(task=TASK, potential_shaping=bad)
+        with pytest.raises(ValueError, match="potential_shaping must be a finite number >= 0"):
+            TrainConfig(algo="mappo", task=TASK, mode="scratch", batch_size=256, potential_shaping=bad)

@@ -519,3 +519,39 @@ def test_the_yaw_rate_term_changes_only_the_training_reward_by_its_formula():
         TrainConfig(algo="mappo", task="paper-vel-50ms-v0", mode="scratch", batch_size=256, train_yaw_rate_weight=0.1)
     with pytest.raises(ValueError, match="yaw-rate penalty needs"):
         YawRatePenalty(plain.venv, float("nan"), 4.0)
+
+
+def test_the_potential_shaping_adds_its_formula_to_the_training_reward_of_ppo():
+    """``potential_shaping``: each slot's reward gains c·(‖e_t‖ − γ‖e_t+1‖), e_t from the observation acted on (the
+    new episode's first after a reset), e_t+1 after the step (the final observation where the episode ended)."""
+    from sync_formation_env.observation import OBS_INDEX
+    from training.train import make_training_env
+    from training.vec_env import PotentialShaping
+
+    cols = slice(OBS_INDEX["e_fwd"], OBS_INDEX["e_lat"] + 1)
+    common = dict(task="paper-vel-50ms-v0", mode="scratch", num_envs=2, norm_reward=False, norm_obs=False,
+                  train_episode_s=0.15, progress=False, gamma=0.9)  # fmt: skip
+    plain = make_training_env(TrainConfig(**common))
+    shaped = make_training_env(TrainConfig(**common, potential_shaping=4.0))
+    assert isinstance(shaped.venv, PotentialShaping)
+    plain.reset()
+    obs = shaped.reset()
+    act = np.tile([0.6, 0.3], (8, 1)).astype(np.float32)
+    ended = False
+    for _ in range(5):  # three steps a training episode: the fourth and fifth start from reset environments
+        e_now = np.linalg.norm(obs[:, cols].astype(np.float64), axis=-1)
+        _, r0, done, _ = plain.step(act)
+        obs, r1, done1, infos1 = shaped.step(act)
+        e_next = obs[:, cols].astype(np.float64)
+        for k in np.flatnonzero(done1):
+            e_next[k] = infos1[k]["terminal_observation"][cols]
+            ended = True
+        f = 4.0 * (e_now - 0.9 * np.linalg.norm(e_next, axis=-1))
+        assert np.all(np.abs(f) > 1e-3)
+        np.testing.assert_allclose(r1, r0 + f, rtol=1e-5, atol=1e-5)
+        np.testing.assert_array_equal(done, done1)
+    assert ended
+    with pytest.raises(ValueError, match="potential shaping needs"):
+        PotentialShaping(plain.venv, 1.0, 0.0)
+    with pytest.raises(RuntimeError, match="before reset"):
+        PotentialShaping(make_training_env(TrainConfig(**common)).venv, 1.0, 0.9).step(act)

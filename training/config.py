@@ -122,6 +122,12 @@ class TrainConfig:
         "symmetry (sync_formation_env.symmetry; training.mirror_policy), so that the policy drives backwards as it "
         "learns to drive forwards; the observation statistics are those of the observations and their mirror images",
     )
+    potential_shaping: float = _f(
+        0.0,
+        "PPO, SAC or MAPPO: weight c [1/m] of a potential-based shaping of the training reward, c*(|e_t| - gamma*|e_t+1|) per "
+        "robot (potential -c|e_i|; Ng et al. 1999): a slope toward the target where the bounded reward is flat "
+        "(errors beyond about 1 m); the task's reward and metrics are unchanged (0: off)",
+    )
     bound_loss_coef: float = _f(
         0.0,
         "PPO: weight of an auxiliary loss on the Gaussian's mean beyond the action limits, mean of "
@@ -160,6 +166,7 @@ class TrainConfig:
         self._check_exploration()
         self._check_mirror()
         self._check_bound_loss()
+        self._check_shaping()
         for k in ("seed", "learning_starts", "checkpoint_every", "sde_sample_freq"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -203,6 +210,12 @@ class TrainConfig:
                 f"residual's base action and gSDE's noise are not mirrored); got algo {self.algo!r}, mode "
                 f"{self.mode!r}, sde_sample_freq {self.sde_sample_freq!r}"
             )
+
+    def _check_shaping(self) -> None:
+        """The potential-based shaping's weight (training.vec_env.PotentialShaping, training.mappo)."""
+        c = self.potential_shaping
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not (0 <= c < math.inf):
+            raise ValueError(f"potential_shaping must be a finite number >= 0, got {c!r}")
 
     def _check_bound_loss(self) -> None:
         """The bounds loss acts on the diagonal Gaussian of a PPO policy."""

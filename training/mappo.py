@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from sync_formation_env._cli import DefaultsHelpFormatter
-from sync_formation_env.observation import OBS_DIM
+from sync_formation_env.observation import OBS_DIM, obs_slice
 from sync_formation_env.tasks import Task, make_task, task_ids
 
 from .config import LR_SCHEDULES
@@ -52,6 +52,7 @@ __all__ = ["MappoConfig", "TaskTorchRLEnv", "TRAIN_SEED_OFFSET", "train", "parse
 #: training streams: environment ``j`` of training seed ``s`` starts from ``TRAIN_SEED_OFFSET + 1000·s + j``
 TRAIN_SEED_OFFSET = 1_000_000
 BACKENDS = ("batched", "pettingzoo")
+E_COLUMNS = obs_slice("e_fwd", "e_lat")  #: the position error e_i (body frame) in an observation
 CURVE_COLUMNS = ("robot_steps", "wall_s", "episodes", "team_return", "team_mean_position_error",
                  "team_mean_sync_error", "team_final_position_error", "loss_objective", "loss_critic",
                  "loss_entropy", "kl_approx", "clip_fraction", "explained_variance", "action_scale")  # fmt: skip
@@ -88,6 +89,7 @@ class MappoConfig:
     progress: bool = True  #: print a progress line after every update
     checkpoint_every: int = 0  #: save the actor every this many robot-steps in checkpoints/ (0: never)
     mirror_symmetry: bool = False  #: average the actor over the heading-reversal symmetry (sync_formation_env.symmetry)
+    potential_shaping: float = 0.0  #: c [1/m]: train on reward + c·(‖e_t‖ − γ‖e_t+1‖) per robot (Φ = −c‖e‖; 0: off)
 
     def __post_init__(self) -> None:
         if self.task not in task_ids(latest_only=False):
@@ -123,6 +125,9 @@ class MappoConfig:
             )
         if not isinstance(self.mirror_symmetry, bool):
             raise ValueError(f"mirror_symmetry must be True or False, got {self.mirror_symmetry!r}")
+        c = self.potential_shaping
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not (0 <= c < math.inf):
+            raise ValueError(f"potential_shaping must be a finite number >= 0, got {c!r}")
         if self.name and ("/" in self.name or self.name in (".", "..")):
             raise ValueError(f"name must be a plain folder name, got {self.name!r}")
 
@@ -231,7 +236,12 @@ def train(cfg: MappoConfig) -> Path:
         for data in collector:
             frames += data.numel()
             _team_done(data, n)
-            data.set(("next", GROUP, "reward"), data.get(("next", GROUP, "reward")) * cfg.reward_scale)
+            reward = data.get(("next", GROUP, "reward"))
+            if cfg.potential_shaping:
+                e_now = data.get((GROUP, "observation"))[..., E_COLUMNS]
+                e_next = data.get(("next", GROUP, "observation"))[..., E_COLUMNS]
+                reward = reward + potential_shaping(e_now, e_next, cfg.gamma, cfg.potential_shaping)
+            data.set(("next", GROUP, "reward"), reward * cfg.reward_scale)
             with torch.no_grad():
                 loss.value_estimator(data, params=loss.critic_network_params,
                                      target_params=loss.target_critic_network_params)  # fmt: skip
@@ -276,6 +286,23 @@ def train(cfg: MappoConfig) -> Path:
                "stopped_by_time_budget": bool(stopped_by_time), "backend": cfg.backend}  # fmt: skip
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     return run
+
+
+def potential_shaping(e_now: Any, e_next: Any, gamma: float, c: float) -> Any:
+    """The potential-based shaping term ``γΦ(s') − Φ(s)`` with ``Φ = −c‖e_i‖`` (Ng, Harada & Russell 1999), per robot.
+
+    Added to the task's reward for training only: the sum over an episode telescopes, so it changes no policy's
+    ranking by the discounted return (up to the last state's potential); it gives a slope toward the target
+    where the bounded reward's position term is flat (‖e‖ beyond about 2σ_e = 1 m). ``e_next`` of an ended
+    episode is its true last state (``final_observation``), so ending with a large error is charged, never paid.
+
+    :param e_now: ``(..., 2)`` position errors of the observations acted on [m].
+    :param e_next: ``(..., 2)`` position errors of the next observations [m].
+    :param gamma: the discount factor.
+    :param c: the potential's weight [1/m].
+    :returns: ``(..., 1)``: ``c·(‖e_now‖ − γ‖e_next‖)``.
+    """
+    return c * (e_now.norm(dim=-1, keepdim=True) - gamma * e_next.norm(dim=-1, keepdim=True))
 
 
 def _drain_episodes(env: Any) -> list[dict[str, float]]:

@@ -11,7 +11,7 @@ Field mapping: ``num_envs`` → ``num_envs``, ``n_steps`` → ``rollout_steps`` 
 update), ``n_epochs`` → ``epochs``, ``batch_size`` → ``minibatch_size`` (environment-steps, each with every
 robot), ``net_arch`` → ``hidden`` × ``depth`` (equal widths only), ``clip_range`` → ``clip_epsilon``,
 ``ent_coef`` → ``entropy_coef``; ``learning_rate``, ``learning_rate_schedule``, ``gamma``, ``gae_lambda``, ``seed``, ``total_timesteps``,
-``time_budget_s``, ``torch_threads``, ``progress``, ``checkpoint_every``, ``mirror_symmetry`` as they are (checkpoints are
+``time_budget_s``, ``torch_threads``, ``progress``, ``checkpoint_every``, ``mirror_symmetry``, ``potential_shaping`` as they are (checkpoints are
 ``checkpoints/policy_<robot-steps>.mappo``). The options of the stable-baselines3 learners only (residual
 mode, gSDE, VecNormalize's, SAC's) are refused by :class:`TrainConfig`.
 """
@@ -42,7 +42,7 @@ def mappo_config(cfg: TrainConfig):  # noqa: ANN201 — MappoConfig (torchrl is 
         learning_rate_schedule=cfg.learning_rate_schedule, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
         clip_epsilon=cfg.clip_range, entropy_coef=cfg.ent_coef, hidden=cfg.net_arch[0], depth=len(cfg.net_arch),
         torch_threads=cfg.torch_threads, progress=cfg.progress, checkpoint_every=cfg.checkpoint_every,
-        mirror_symmetry=cfg.mirror_symmetry,
+        mirror_symmetry=cfg.mirror_symmetry, potential_shaping=cfg.potential_shaping,
     )  # fmt: skip
 
 

@@ -40,7 +40,7 @@ from sync_formation_env.vector import BatchedEnv
 from .config import TrainConfig, parse_args
 from .residual import OBS_RMS_FILE
 from .residual_env import ResidualBatchedEnv
-from .vec_env import SyncFormationVecEnv, YawRatePenalty
+from .vec_env import PotentialShaping, SyncFormationVecEnv, YawRatePenalty
 
 __all__ = [
     "train",
@@ -109,6 +109,8 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
         venv = YawRatePenalty(
             venv, cfg.train_yaw_rate_weight, batched.config.velocity_loop.limits(batched.config.robot)[1]
         )
+    if cfg.potential_shaping:
+        venv = PotentialShaping(venv, cfg.potential_shaping, cfg.gamma)
     normalised = VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
     if cfg.mirror_symmetry and cfg.norm_obs:  # statistics that commute with the mirror map (training.mirror_policy)
         from sync_formation_env.symmetry import mirror_observation_signs

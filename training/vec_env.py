@@ -45,9 +45,10 @@ from sync_formation_env.engine import TERMINATION_REASONS
 from sync_formation_env.observation import OBS_INDEX
 from sync_formation_env.vector import EPISODE_KEYS, BatchedEnv, BatchedEnvLike
 
-__all__ = ["SyncFormationVecEnv", "YawRatePenalty", "make_vec_env", "make_task_vec_env"]
+__all__ = ["SyncFormationVecEnv", "YawRatePenalty", "PotentialShaping", "make_vec_env", "make_task_vec_env"]
 
 _OMEGA = OBS_INDEX["omega"]  # the yaw-rate column of a slot's observation
+_E = slice(OBS_INDEX["e_fwd"], OBS_INDEX["e_lat"] + 1)  # its position error e_i (body frame)
 
 
 class SyncFormationVecEnv(VecEnv):
@@ -245,3 +246,41 @@ class YawRatePenalty(VecEnvWrapper):
             omega[k] = infos[k]["terminal_observation"][_OMEGA]
         penalty = self.weight * (omega / self.omega_ref) ** 2
         return obs, (rewards - penalty).astype(np.float32), done, infos
+
+
+class PotentialShaping(VecEnvWrapper):
+    """Adds the potential-based shaping ``c·(‖e_t‖ − γ‖e_t+1‖)`` to every slot's reward (potential ``Φ = −c‖e_i‖``;
+    Ng, Harada & Russell 1999): a learner's own training signal (``TrainConfig.potential_shaping``), the same as
+    MAPPO's (:func:`training.mappo.potential_shaping`). ``e_t`` is the error of the observation the action was taken
+    on, ``e_t+1`` that of the step's (the final observation where an episode ended, so ending with a large error is
+    charged). Evaluation and the episode statistics keep the task's reward.
+
+    :param venv: the slot VecEnv (observations as the environment gives them, before any normalisation).
+    :param weight: ``c`` [1/m] (finite, >= 0).
+    :param gamma: the learner's discount factor, in (0, 1].
+    """
+
+    def __init__(self, venv: VecEnv, weight: float, gamma: float) -> None:
+        if not (math.isfinite(weight) and weight >= 0) or not (0 < gamma <= 1):
+            raise ValueError(
+                f"the potential shaping needs a finite weight >= 0 and gamma in (0, 1], got {weight}, {gamma}"
+            )
+        super().__init__(venv)
+        self.weight, self.gamma = float(weight), float(gamma)
+        self._e_now: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        obs = self.venv.reset()
+        self._e_now = np.linalg.norm(np.asarray(obs[:, _E], dtype=np.float64), axis=-1)
+        return obs
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._e_now is None:
+            raise RuntimeError("PotentialShaping: step() before reset()")
+        obs, rewards, done, infos = self.venv.step_wait()
+        e_next = np.asarray(obs[:, _E], dtype=np.float64).copy()
+        for k in np.flatnonzero(done):
+            e_next[k] = infos[k]["terminal_observation"][_E]
+        shaping = self.weight * (self._e_now - self.gamma * np.linalg.norm(e_next, axis=-1))
+        self._e_now = np.linalg.norm(np.asarray(obs[:, _E], dtype=np.float64), axis=-1)  # the next episodes' first
+        return obs, (rewards + shaping).astype(np.float32), done, infos
