@@ -315,3 +315,17 @@ def test_the_budget_grid_spends_the_goals_whole_budget(tmp_path):
             assert cfg.learning_rate_schedule == "linear" and other.total_timesteps == 9_000_000
             assert dataclasses.replace(other, total_timesteps=cfg.total_timesteps,
                                        checkpoint_every=cfg.checkpoint_every, log_every=cfg.log_every) == cfg  # fmt: skip
+
+
+def test_the_shaping_grid_is_the_budget_grid_with_the_potential_shaping(tmp_path):
+    """The `shaping` grid's runs are the `budget` grid's seeds 0-4 of the mirror-symmetric learners, changed in the
+    potential-based shaping alone (c = 10 per metre) and their names."""
+    best = "uncoupled-cascade-scheduled"
+    shaped = [cfg for c in lb.GRIDS["shaping"]() for cfg in lb.trial_configs(c, tmp_path, best)]
+    budget = {cfg.name: cfg for c in lb.GRIDS["budget"]() for cfg in lb.trial_configs(c, tmp_path, best)}
+    assert len(shaped) == 10 and {c.seed for c in shaped} == set(range(5))
+    for cfg in shaped:
+        assert cfg.potential_shaping == 10.0 and "_shaped_" in cfg.name
+        other = budget[cfg.name.replace("_shaped_", "_")]
+        assert other.potential_shaping == 0.0
+        assert dataclasses.replace(other, potential_shaping=10.0, name=cfg.name) == cfg

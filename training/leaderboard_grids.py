@@ -194,6 +194,23 @@ LEARNERS["mappo_mirror"] = Learner(
     "as mappo, the actor averaged over the heading-reversal symmetry (equivariant Gaussian before the tanh)",
     {**LEARNERS["mappo"].settings, "mirror_symmetry": True},
 )
+# the mirror-symmetric learners trained on the task's reward plus a potential-based shaping, Φ = −10‖e_i‖ per robot
+# (TrainConfig.potential_shaping; Ng et al. 1999: it leaves the ranking of policies by discounted return as it is,
+# up to the last state's potential). The bounded reward's ρ(‖e‖, 0.5 m) is flat beyond about 1 m, where two of
+# twelve `mappo_mirror` seeds screened (and grid seed 4) stalled about 1.5 m behind their targets for a million
+# robot-steps; c = 10 per metre gives the return of closing an error the slope the ρ term's value has near 0.5 m
+# (docs/leaderboard.md, "Shaping the start-up"). c was set from that reasoning before any run, not tuned
+LEARNERS["mappo_mirror_shaped"] = Learner(
+    "mappo_mirror_shaped",
+    "as mappo_mirror, trained on the task's reward plus the potential-based shaping c(|e_t| - γ|e_t+1|), c = 10/m",
+    {**LEARNERS["mappo_mirror"].settings, "potential_shaping": 10.0},
+)
+LEARNERS["ippo_mirror_shaped"] = Learner(
+    "ippo_mirror_shaped",
+    "as ippo_mirror, trained on the task's reward plus the potential-based shaping c(|e_t| - γ|e_t+1|), c = 10/m",
+    {**LEARNERS["ippo_mirror"].settings, "potential_shaping": 10.0},
+    interfaces=("velocity",),
+)
 # the residual learner with its learning rate annealed linearly to 0 over the budget: in the constant-rate runs two
 # of five seeds on noisy peaked at 3.75-5 M robot-steps and then degraded; one probe (noisy, training seed 1,
 # validation episodes) ended at RMS e 0.052 m against 0.061 m at its best constant-rate checkpoint
@@ -369,10 +386,28 @@ def _grid_budget() -> list[Cell]:
             Cell("paper-vel-50ms-v0", "mappo_mirror", tuple(range(5)), m20, 600.0)]  # fmt: skip
 
 
+def _grid_shaping() -> list[Cell]:
+    """The mirror-symmetric learners with the potential-based shaping on ``paper-vel-50ms-v0``, as the ``budget``
+    grid has their unshaped versions: 20 M robot-steps within 10 minutes a seed, training seeds 0-4."""
+    m20 = 20_000_000
+    return [Cell("paper-vel-50ms-v0", "mappo_mirror_shaped", tuple(range(5)), m20, 600.0),
+            Cell("paper-vel-50ms-v0", "ippo_mirror_shaped", tuple(range(5)), m20, 600.0)]  # fmt: skip
+
+
+def _grid_procedural() -> list[Cell]:
+    """MAPPO with the mirror-averaged actor, with and without the potential-based shaping, on the procedural task
+    (formations drawn per episode; test formations never trained on): the `full` grid's cells of these two
+    learners there, 3 seeds × 20 M robot-steps within 10 minutes a seed."""
+    m20 = 20_000_000
+    return [Cell("procedural-vel-50ms-v0", "mappo_mirror_shaped", (0, 1, 2), m20, 600.0),
+            Cell("procedural-vel-50ms-v0", "mappo_mirror", (0, 1, 2), m20, 600.0)]  # fmt: skip
+
+
 #: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about ten hours
 #: on two cores), ``acceptance`` (the rows the benchmark's goals are judged on: 5 seeds, 10 minutes a seed),
 #: ``full`` (every task × every learner that fits it), ``budget`` (the from-scratch learners at 20 M robot-steps
-#: within 10 minutes, for a CPU where that fits)
+#: within 10 minutes, for a CPU where that fits), ``shaping`` (the same with the potential-based shaping),
+#: ``procedural`` (MAPPO with and without it on the procedural task)
 GRIDS: dict[str, Any] = {
     # one rollout of the ippo learner (128 environments × 4 robots × 32 steps), so 8 checkpoints, as in a real run
     "smoke": lambda: [Cell("paper-vel-50ms-v0", "ippo", (0, 1), 16_384)],
@@ -380,4 +415,6 @@ GRIDS: dict[str, Any] = {
     "acceptance": _grid_acceptance,
     "full": _grid_full,
     "budget": _grid_budget,
+    "shaping": _grid_shaping,
+    "procedural": _grid_procedural,
 }
