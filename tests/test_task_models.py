@@ -54,6 +54,7 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
         "mappo_mirror_paper_vel",
         "mappo_mirror_paper_vel_20m",
         "mappo_mirror_shaped_paper_vel",
+        "mappo_mirror_shaped_procedural",
         "residual_annealed_noisy_5ms",
         "residual_annealed_mismatch_5ms",
         "residual_annealed_slippery_5ms",
