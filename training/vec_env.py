@@ -42,13 +42,13 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from sync_formation_env.engine import TERMINATION_REASONS
-from sync_formation_env.observation import OBS_INDEX
+from sync_formation_env.observation import OBS_INDEX, obs_slice
 from sync_formation_env.vector import EPISODE_KEYS, BatchedEnv, BatchedEnvLike
 
 __all__ = ["SyncFormationVecEnv", "YawRatePenalty", "PotentialShaping", "make_vec_env", "make_task_vec_env"]
 
 _OMEGA = OBS_INDEX["omega"]  # the yaw-rate column of a slot's observation
-_E = slice(OBS_INDEX["e_fwd"], OBS_INDEX["e_lat"] + 1)  # its position error e_i (body frame)
+_E = obs_slice("e_fwd", "e_lat")  # its position error e_i (body frame)
 
 
 class SyncFormationVecEnv(VecEnv):
@@ -271,16 +271,22 @@ class PotentialShaping(VecEnvWrapper):
 
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
-        self._e_now = np.linalg.norm(np.asarray(obs[:, _E], dtype=np.float64), axis=-1)
+        self._e_now = _error_norm(obs)
         return obs
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._e_now is None:
             raise RuntimeError("PotentialShaping: step() before reset()")
         obs, rewards, done, infos = self.venv.step_wait()
-        e_next = np.asarray(obs[:, _E], dtype=np.float64).copy()
+        e_obs = _error_norm(obs)  # where an episode ended: the next episode's first, acted on next
+        e_next = e_obs.copy()
         for k in np.flatnonzero(done):
-            e_next[k] = infos[k]["terminal_observation"][_E]
-        shaping = self.weight * (self._e_now - self.gamma * np.linalg.norm(e_next, axis=-1))
-        self._e_now = np.linalg.norm(np.asarray(obs[:, _E], dtype=np.float64), axis=-1)  # the next episodes' first
+            e_next[k] = _error_norm(infos[k]["terminal_observation"])
+        shaping = self.weight * (self._e_now - self.gamma * e_next)
+        self._e_now = e_obs
         return obs, (rewards + shaping).astype(np.float32), done, infos
+
+
+def _error_norm(obs: np.ndarray) -> np.ndarray:
+    """‖e_i‖ of each slot's observation ``(..., D)`` -> ``(...)``, in float64."""
+    return np.linalg.norm(np.asarray(obs[..., _E], dtype=np.float64), axis=-1)
