@@ -26,6 +26,7 @@ nav:
       - "Budget grid table (20 M robot-steps)": results/budget/leaderboard.md
       - "Shaping grid table (potential-based shaping)": results/shaping/leaderboard.md
       - "Procedural grid table (MAPPO on drawn formations)": results/procedural/leaderboard.md
+      - "Robust grid table (MAPPO on mismatch, noisy, slippery)": results/robust/leaderboard.md
       - "Residual experiment (a)": results/residual_experiment.md
       - "Residual experiment (b), held 10 steps": results/residual_experiment_hold10.md
       - "Residual experiment (c), held 10 steps, 20 M": results/residual_experiment_hold10_20M.md

@@ -317,6 +317,19 @@ def test_the_budget_grid_spends_the_goals_whole_budget(tmp_path):
                                        checkpoint_every=cfg.checkpoint_every, log_every=cfg.log_every) == cfg  # fmt: skip
 
 
+def test_the_robust_grid_is_the_full_grids_shaped_mappo_on_the_robustness_velocity_tasks(tmp_path):
+    """Every run of the `robust` grid is the `full` grid's run of the same name, configured identically."""
+    best = "uncoupled-cascade-scheduled"
+    robust = [cfg for c in lb.GRIDS["robust"]() for cfg in lb.trial_configs(c, tmp_path, best)]
+    full = {cfg.name: cfg for c in lb.GRIDS["full"]() for cfg in lb.trial_configs(c, tmp_path, best)}
+    assert len(robust) == 9 and {c.task for c in robust} == {
+        f"{s}-vel-50ms-v0" for s in ("mismatch", "noisy", "slippery")
+    }
+    for cfg in robust:
+        assert cfg.potential_shaping == 10.0 and cfg.algo == "mappo"
+        assert full[cfg.name] == cfg
+
+
 def test_the_shaping_grid_is_the_budget_grid_with_the_potential_shaping(tmp_path):
     """The `shaping` grid's runs are the `budget` grid's seeds 0-4 of the mirror-symmetric learners, changed in the
     potential-based shaping alone (c = 10 per metre) and their names."""

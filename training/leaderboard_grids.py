@@ -403,11 +403,23 @@ def _grid_procedural() -> list[Cell]:
             Cell("procedural-vel-50ms-v0", "mappo_mirror", (0, 1, 2), m20, 600.0)]  # fmt: skip
 
 
+def _grid_robust() -> list[Cell]:
+    """MAPPO with the mirror-averaged actor and the potential-based shaping, from scratch, on the velocity tasks of
+    the robustness scenarios (``mismatch``, ``noisy``, ``slippery``): the `full` grid's cells of that learner there,
+    3 seeds × 20 M robot-steps within 10 minutes a seed."""
+    m20 = 20_000_000
+    return [
+        Cell(f"{s}-vel-50ms-v0", "mappo_mirror_shaped", (0, 1, 2), m20, 600.0)
+        for s in ("mismatch", "noisy", "slippery")
+    ]
+
+
 #: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about ten hours
 #: on two cores), ``acceptance`` (the rows the benchmark's goals are judged on: 5 seeds, 10 minutes a seed),
 #: ``full`` (every task × every learner that fits it), ``budget`` (the from-scratch learners at 20 M robot-steps
 #: within 10 minutes, for a CPU where that fits), ``shaping`` (the same with the potential-based shaping),
-#: ``procedural`` (MAPPO with and without it on the procedural task)
+#: ``procedural`` (MAPPO with and without it on the procedural task), ``robust`` (MAPPO with it on the robustness
+#: scenarios' velocity tasks)
 GRIDS: dict[str, Any] = {
     # one rollout of the ippo learner (128 environments × 4 robots × 32 steps), so 8 checkpoints, as in a real run
     "smoke": lambda: [Cell("paper-vel-50ms-v0", "ippo", (0, 1), 16_384)],
@@ -417,4 +429,5 @@ GRIDS: dict[str, Any] = {
     "budget": _grid_budget,
     "shaping": _grid_shaping,
     "procedural": _grid_procedural,
+    "robust": _grid_robust,
 }
