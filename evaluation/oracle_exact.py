@@ -2,6 +2,8 @@
 
     python -m evaluation.oracle_exact --task mismatch-torque-5ms-v0 --law uncoupled-cascade-scheduled --episodes 16
 
+(13 minutes on a 2-core Intel Xeon; the defaults are the settings of docs/leaderboard.md's numbers.)
+
 :mod:`evaluation.oracle` optimises the first seconds of torques on a coarse grid with finite
 differences, from the law's own torques, and keeps the law's errors after its horizon. This module
 solves the same problem — the lowest ``Σ_t ‖e_i(t)‖²`` any policy can reach with full knowledge of the
@@ -143,8 +145,8 @@ def model_positions(u: Any, state0: Any, accel: Any, dt: float) -> Any:
 def optimise(
     problems: list[EpisodeProblem],
     dt: float,
-    max_iter: int = 500,
-    pieces: tuple[int, ...] = (10, 1),
+    max_iter: int = 2000,
+    pieces: tuple[int, ...] = (5, 1),
     horizon_steps: int | None = None,
     progress: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -256,11 +258,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--task", default="mismatch-torque-5ms-v0", help="a task id (its reference configuration is used)")
     p.add_argument("--law", default="uncoupled-cascade-scheduled", help="the analytic law the oracle is compared with")
     p.add_argument("--starts", nargs="+", default=list(DEFAULT_STARTS), help="laws whose torques are starts")
-    p.add_argument("--random-starts", type=int, default=2, help="starts of random torques (0.1 s pieces)")
+    p.add_argument("--random-starts", type=int, default=1, help="starts of random torques (0.1 s pieces)")
     p.add_argument("--split", default="validation", choices=("validation", "test"), help="episodes of this split")
     p.add_argument("--episodes", type=int, default=4, help="the first K episodes of the split")
-    p.add_argument("--max-iter", type=int, default=500, help="L-BFGS-B iterations per stage")
-    p.add_argument("--pieces", type=int, nargs="+", default=[10, 1],
+    p.add_argument("--max-iter", type=int, default=2000, help="L-BFGS-B iterations per stage")
+    p.add_argument("--pieces", type=int, nargs="+", default=[5, 1],
                    help="physics steps per constant-torque piece, coarse to fine, one L-BFGS-B stage each")  # fmt: skip
     p.add_argument("--horizon", type=float, default=3.0,
                    help="seconds whose torques and errors are optimised (0: the whole episode)")  # fmt: skip
