@@ -47,6 +47,7 @@ from sync_formation_env.engine import Engine
 from sync_formation_env.tasks import make_task
 
 from .rollout import run_episodes
+from .task_eval import task_episodes
 
 __all__ = ["EpisodeProblem", "OpenLoopThenLaw", "episode_problem", "model_positions", "optimise", "replay", "main"]
 
@@ -77,7 +78,7 @@ def _check_config(cfg: EnvConfig) -> None:
         raise ValueError("the oracle needs normalised torque actions at the physics step (a task's reference_config)")
     if cfg.integrator != "rk4":
         raise ValueError(f"the exact oracle models the rk4 integrator, got {cfg.integrator!r}")
-    if Engine(cfg, 1)._physics:
+    if not Engine(cfg, 1).plain_physics:
         raise ValueError(
             "the exact oracle models the plain rigid robot; this task's physics has options (slip, pushes, actuators): "
             "use evaluation.oracle, whose finite differences run on the engine itself"
@@ -246,12 +247,6 @@ def replay(cfg: EnvConfig, seed: int, u: np.ndarray, law: str) -> tuple[np.ndarr
     return np.sum(trace.position_error[:, 0] ** 2, -1), np.sum(trace.sync_error[:, 0] ** 2, -1)
 
 
-def _law_errors(cfg: EnvConfig, seed: int, law: str) -> tuple[np.ndarray, np.ndarray]:
-    """``‖e‖²`` and ``‖ε‖²`` ``(T + 1, N)`` of a law, closed-loop, on the task's own configuration."""
-    trace = run_episodes(cfg, make_policy(law, cfg), [seed])
-    return np.sum(trace.position_error[:, 0] ** 2, -1), np.sum(trace.sync_error[:, 0] ** 2, -1)
-
-
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m evaluation.oracle_exact", description=__doc__.split("\n\n")[0],
                                 formatter_class=DefaultsHelpFormatter)  # fmt: skip
@@ -294,9 +289,9 @@ def main(argv: list[str] | None = None) -> None:
     switch = horizon if horizon is None else round(args.switch / dt)
     kept, cost, names = optimise(problems, dt, args.max_iter, tuple(args.pieces), horizon)
     rows = []
-    law_cfgs = task.episodes(args.split)[: args.episodes]  # the law as the leaderboard runs it (its own interface)
-    for (cfg, seed), (law_cfg, _), u, c in zip(pairs, law_cfgs, kept, cost, strict=True):
-        e_law, s_law = _law_errors(law_cfg if _runs_on(args.law, law_cfg) else cfg, seed, args.law)
+    _, law_pairs = task_episodes(task, args.law, args.split, args.episodes)  # the law as the leaderboard runs it
+    for (cfg, seed), (law_cfg, _), u, c in zip(pairs, law_pairs, kept, cost, strict=True):
+        e_law, s_law = replay(law_cfg, seed, u[:0], args.law)  # no scripted steps: the law alone
         e_orc, s_orc = replay(cfg, seed, u[:switch], args.law)
         rows.append({
             "seed": int(seed),
@@ -320,13 +315,6 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(summary, f, indent=2)
-
-
-def _runs_on(law: str, cfg: EnvConfig) -> bool:
-    """Whether ``law`` runs on ``cfg`` (a velocity task's own interface takes the cascade laws and velocity_tracking)."""
-    if cfg.action_interface == "torque":
-        return True
-    return "cascade" in law or law == "velocity_tracking"
 
 
 if __name__ == "__main__":

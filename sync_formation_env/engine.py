@@ -227,6 +227,12 @@ class Engine:
         for mine, fresh in zip(self.params, new, strict=True):
             mine[ids] = fresh
 
+    @property
+    def plain_physics(self) -> bool:
+        """Whether a step is the plain rigid robot of :mod:`~sync_formation_env.dynamics`: no enabled option acts on
+        the physics (slip, pushes, actuators); options that change only what the robots observe may be on."""
+        return not self._physics
+
     def check_action(self, action: np.ndarray) -> np.ndarray:
         """Validate an action array of shape ``(B, N, 2)``; return it as float64 (not yet clipped)."""
         a = np.asarray(action, dtype=np.float64)
