@@ -21,9 +21,10 @@ What is drawn (all uniform within the ranges of :class:`FormationRanges`, bounds
 Angle sets are drawn by rejection (at most ``max_tries`` tries); ranges that leave no room for N
 angles are refused when the ranges are built.
 
-Formation seeds are split in two disjoint sets so that generalisation to unseen formations is
-measurable: :data:`TRAIN_FORMATION_SEEDS` (0 … 999 999) and :data:`TEST_FORMATION_SEEDS`
-(1 000 000 … 1 009 999); :func:`formation_seeds` gives the first ``count`` of either.
+Formation seeds are split in three disjoint, named ranges, one per role, so that generalisation to unseen
+formations is measurable and no choice is made on a formation trained on: :data:`TRAIN_FORMATION_SEEDS`
+(0 … 499 999), :data:`VALIDATION_FORMATION_SEEDS` (500 000 … 999 999) and :data:`TEST_FORMATION_SEEDS`
+(1 000 000 … 1 009 999); :func:`formation_seeds` gives the first ``count`` of any.
 """
 
 from __future__ import annotations
@@ -41,8 +42,10 @@ from .formation import CircleCentre, Constant, ExponentialApproach, FixedCentre,
 __all__ = [
     "CENTRE_PATHS",
     "FormationRanges",
+    "FORMATION_SEED_RANGES",
     "TEST_FORMATION_SEEDS",
     "TRAIN_FORMATION_SEEDS",
+    "VALIDATION_FORMATION_SEEDS",
     "formation_seeds",
     "generate_formation",
     "is_symmetric",
@@ -51,13 +54,20 @@ __all__ = [
 
 CENTRE_PATHS = ("fixed", "line", "circle")
 
-TRAIN_FORMATION_SEEDS = range(0, 1_000_000)
-"""Formation seeds for training (disjoint from :data:`TEST_FORMATION_SEEDS`)."""
+TRAIN_FORMATION_SEEDS = range(0, 500_000)
+"""Formation seeds for training (disjoint from the validation and test ranges)."""
+
+VALIDATION_FORMATION_SEEDS = range(500_000, 1_000_000)
+"""Formation seeds of validation episodes: every choice is made on these, none is trained on."""
 
 TEST_FORMATION_SEEDS = range(1_000_000, 1_010_000)
 """Formation seeds held out for testing generalisation to unseen formations."""
 
-_SPLITS = {"train": TRAIN_FORMATION_SEEDS, "test": TEST_FORMATION_SEEDS}
+FORMATION_SEED_RANGES = {
+    "train": TRAIN_FORMATION_SEEDS, "validation": VALIDATION_FORMATION_SEEDS, "test": TEST_FORMATION_SEEDS,
+}  # fmt: skip
+"""Role -> its formation seeds; the ranges are pairwise disjoint (``tests/test_seeds.py``)."""
+_SPLITS = FORMATION_SEED_RANGES
 _MAX_ROBOTS = 32
 
 
@@ -314,7 +324,7 @@ def generate_formation(
 def formation_seeds(split: str, count: int) -> tuple[int, ...]:
     """The first ``count`` formation seeds of ``split``.
 
-    :param split: ``"train"`` (:data:`TRAIN_FORMATION_SEEDS`) or ``"test"`` (:data:`TEST_FORMATION_SEEDS`).
+    :param split: ``"train"``, ``"validation"`` or ``"test"`` (:data:`FORMATION_SEED_RANGES`).
     :param count: how many, 1 … the size of the split.
     """
     if split not in _SPLITS:

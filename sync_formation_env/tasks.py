@@ -339,7 +339,7 @@ def _register_suite() -> None:
             settings={"reward": RewardWeights.bounded(), **_RESET_NOISE},
             formations=FormationRanges(n_robots=(4, 4)),
             train_formations=formation_seeds("train", 16),
-            validation_formations=tuple(range(500_000, 500_016)),
+            validation_formations=formation_seeds("validation", 16),
             test_formations=formation_seeds("test", 32),
         )
     )

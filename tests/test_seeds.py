@@ -88,3 +88,34 @@ def test_train_config_refuses_overlapping_streams():
         TrainConfig(seed=-1)
     with pytest.raises(ValueError, match="test seeds"):
         TrainConfig(seed=MAX_TRAIN_SEEDS)
+
+
+@pytest.mark.parametrize("argv", [["--seed", "1000"], ["--num-envs", "1500"]])
+def test_mappo_refuses_seeds_outside_the_training_streams(argv, capsys):
+    """``--seed 1000`` would start environment 0 on the first test seed; ``--num-envs 1500`` would overlap the
+    next training seed's streams: both refused with the seeds module's message, before anything is built."""
+    from training.mappo import parse_args
+
+    with pytest.raises(SystemExit) as exc:
+        parse_args(["--task", "paper-vel-50ms-v0", *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "training seed must be an integer in [0, 999]" in err or "so that training seeds never share" in err
+
+
+def test_formation_seed_roles_are_disjoint_and_tasks_keep_to_them():
+    """Each role (train, validation, test formations) has its own named range; no two overlap, and every
+    procedural task draws each role's formations from that role's range only."""
+    from sync_formation_env.procedural import FORMATION_SEED_RANGES
+    from sync_formation_env.tasks import TASKS
+
+    ranges = list(FORMATION_SEED_RANGES.items())
+    for i, (a, ra) in enumerate(ranges):
+        for b, rb in ranges[i + 1 :]:
+            assert max(ra.start, rb.start) >= min(ra.stop, rb.stop), f"{a} and {b} formation seeds overlap"
+    procedural = [s for s in TASKS.values() if s.procedural]
+    assert procedural
+    for spec in procedural:
+        for role, seeds in (("train", spec.train_formations), ("validation", spec.validation_formations),
+                            ("test", spec.test_formations)):  # fmt: skip
+            assert seeds and all(s in FORMATION_SEED_RANGES[role] for s in seeds), (spec.id, role)

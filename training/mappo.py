@@ -41,6 +41,7 @@ import numpy as np
 
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.observation import OBS_DIM, obs_slice
+from sync_formation_env.seeds import TRAIN_SEED_OFFSET, training_stream_seeds
 from sync_formation_env.tasks import Task, make_task, task_ids
 
 from .config import LR_SCHEDULES
@@ -49,8 +50,6 @@ from .mappo_policy import FORMAT_VERSION, GROUP, POLICY_SUFFIX, build_actor, bui
 
 __all__ = ["MappoConfig", "TaskTorchRLEnv", "TRAIN_SEED_OFFSET", "train", "parse_args", "main"]
 
-#: training streams: environment ``j`` of training seed ``s`` starts from ``TRAIN_SEED_OFFSET + 1000·s + j``
-TRAIN_SEED_OFFSET = 1_000_000
 BACKENDS = ("batched", "pettingzoo")
 E_COLUMNS = obs_slice("e_fwd", "e_lat")  #: the position error e_i (body frame) in an observation
 CURVE_COLUMNS = ("robot_steps", "wall_s", "episodes", "team_return", "team_mean_position_error",
@@ -118,6 +117,7 @@ class MappoConfig:
                 raise ValueError(f"{k} must be in (0, 1], got {v!r}")
         if not (isinstance(self.entropy_coef, (int, float)) and 0 <= self.entropy_coef < math.inf):
             raise ValueError(f"entropy_coef must be a finite number >= 0, got {self.entropy_coef!r}")
+        training_stream_seeds(self.seed, self.envs)  # the seeds module's range checks: never a test or validation seed
         if self.minibatch_size > self.frames_per_batch:
             raise ValueError(
                 f"minibatch_size={self.minibatch_size} exceeds the environment-steps of one update "
@@ -204,7 +204,7 @@ def train(cfg: MappoConfig) -> Path:
     task = make_task(cfg.task)
     n = task.config.n_robots
     env = TaskTorchRLEnv(task, cfg.envs) if cfg.backend == "batched" else pettingzoo_env(task)
-    env.set_seed(TRAIN_SEED_OFFSET + 1000 * cfg.seed)  # the training streams; the stats below use them too
+    env.set_seed(training_stream_seeds(cfg.seed, cfg.envs)[0])  # the training streams; the stats below use them too
     obs_loc, obs_scale, st_loc, st_scale = _input_stats(env, cfg.norm_steps)
     if cfg.mirror_symmetry:
         obs_loc, obs_scale = mirror_input_stats(obs_loc, obs_scale)
