@@ -13,6 +13,7 @@ from ._deprecation import warn_deprecated
 from ._validate import check_finite, check_int_at_least, check_nonneg, check_positive, check_positive_or_inf
 from .actuators import ActuatorSpec
 from .disturbances import Disturbance, DisturbanceSpec
+from .events import EventSpec
 from .dynamics import INTEGRATORS
 from .formation import FormationSpec
 from .options import option_specs
@@ -160,6 +161,8 @@ class EnvConfig:
     :param sensing: measurement noise and neighbour-message delay/drops (:class:`SensingSpec`; off).
     :param disturbances: external pushes (:class:`DisturbanceSpec`; none). A bare tuple of
         :class:`Disturbance` is deprecated: it is converted (with a ``DeprecationWarning``).
+    :param events: disturbance events drawn per episode on random robots (:class:`EventSpec`; none). See
+        :mod:`sync_formation_env.events`.
     :param slip: the lateral friction limit (:class:`SlipSpec`; off: the robot never slips).
         See :mod:`sync_formation_env.slip`.
     :param friction_coefficient: deprecated, use ``slip=SlipSpec(friction_coefficient=μ)``: a ``μ`` given
@@ -194,6 +197,7 @@ class EnvConfig:
     actuators: ActuatorSpec = field(default_factory=ActuatorSpec)
     sensing: SensingSpec = field(default_factory=SensingSpec)
     disturbances: DisturbanceSpec = field(default_factory=DisturbanceSpec)
+    events: EventSpec = field(default_factory=EventSpec)
     slip: SlipSpec = field(default_factory=SlipSpec)
     friction_coefficient: float | None = None
 
@@ -250,6 +254,7 @@ class EnvConfig:
             ("randomisation", DomainRandomisation),
             ("actuators", ActuatorSpec),
             ("sensing", SensingSpec),
+            ("events", EventSpec),
             ("slip", SlipSpec),
         ):
             if not isinstance(getattr(self, name), kind):

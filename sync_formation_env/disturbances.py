@@ -186,11 +186,12 @@ class DisturbanceOption(EngineOption):
         force, tau_z = external_wrench(self.spec.pushes, step.time, self.n_robots, step.control_dt)  # type: ignore[arg-type]
         theta = step.state[..., THETA]
         c, sn = np.cos(theta), np.sin(theta)
-        step.add_lateral_force(-sn * force[..., 0] + c * force[..., 1])
+        self._lateral = -sn * force[..., 0] + c * force[..., 1]
+        step.add_lateral_force(self._lateral)
         step.add_wheel_torque(equivalent_wheel_torque(c * force[..., 0] + sn * force[..., 1], tau_z, step.params))
 
     def finish(self, step: PhysicsStep, lagrange: np.ndarray) -> None:
-        lagrange[..., 0] -= step.lateral_force  # the constraint takes the lateral push: λ1 = m v ω − F·n
+        lagrange[..., 0] -= self._lateral  # the constraint takes the lateral push: λ1 = m v ω − F·n
 
 
 def check_disturbances(disturbances: Sequence[Disturbance], n_robots: int) -> tuple[Disturbance, ...]:

@@ -205,6 +205,8 @@ class Engine:
             self._randomize(ids, rngs)
         for hook in self._hooks["reset"]:
             hook(ids)
+        for hook in self._hooks["draw"]:
+            hook(ids, rngs)
         self.lateral_velocity[ids] = 0.0
         self.slipping[ids] = False
         if self._last is None or ids.size == self.batch_size:

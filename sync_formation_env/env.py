@@ -117,7 +117,7 @@ class SyncFormationEnv(ParallelEnv):
         self._np_random_seed: int | None = None
         self._figure: Any = None
         self._warned_no_display = False
-        self._robot_params, self._param_factors = robot_param_arrays(self.engine)
+        self._robot_params, self._param_factors, self._events = robot_param_arrays(self.engine)
         self._render_every = max(1, round(1.0 / (self.metadata["render_fps"] * self.config.control_dt)))
 
     # --- spaces --------------------------------------------------------------------------------
@@ -148,7 +148,7 @@ class SyncFormationEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         if self.render_mode == "human":
             self.render()
-        self._robot_params, self._param_factors = robot_param_arrays(self.engine)
+        self._robot_params, self._param_factors, self._events = robot_param_arrays(self.engine)
         return self._obs_dict(res), self._info_dict(res)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
@@ -204,7 +204,9 @@ class SyncFormationEnv(ParallelEnv):
         return {a: res.obs[0, self._agent_index[a]] for a in self.agents}
 
     def _info_dict(self, res: StepResult) -> dict[str, dict[str, Any]]:
-        batched = batched_infos(self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors)
+        batched = batched_infos(
+            self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors, events=self._events
+        )
         return agent_infos(batched, self.agents, self._agent_index)
 
     # --- rendering ---------------------------------------------------------------------------------

@@ -17,6 +17,7 @@ import numpy as np
 
 from .dynamics import THETA, V
 from .engine import TERMINATION_REASONS, Engine, StepResult
+from .events import MAX_EVENTS, active_events, events_of
 from .randomisation import RANDOMISED_FIELDS
 
 __all__ = [
@@ -45,6 +46,11 @@ INFO_KEYS: dict[str, tuple[tuple[int, ...], str, str]] = {
     "slipping": ((), "bool", "the friction limit was reached during the step"),
     "robot_params": ((5,), "kg, kg·m², m, m, kg·m²", "actual m, I, r, b, I_w (`ROBOT_PARAM_NAMES`)"),
     "param_factors": ((4,), "–", "drawn factors on mass, inertia, wheel radius, half axle (`PARAM_FACTOR_NAMES`)"),
+    "event": ((), "int", "the event acting on the robot during the step: 0 none, 1 held back, 2 wheel fault, 3 kick, "
+              "4 frozen (`events.EVENT_CODES`)"),
+    "events": ((MAX_EVENTS, 6), "–, –, s, s, N / – / N·s, –",
+               "the episode's drawn events, the same for every robot: kind code, robot, start, end, magnitude, "
+               "detail (`events.EVENT_COLUMNS`; rows of zeros: none)"),
     "time": ((), "s", "time of the environment (per environment)"),
     "termination_reason": ((), "int", "0 running / horizon, 1 error bound, 2 non-finite (`TERMINATION_REASONS`)"),
 }
@@ -52,17 +58,20 @@ INFO_KEYS: dict[str, tuple[tuple[int, ...], str, str]] = {
 PER_ENV_KEYS = ("time", "termination_reason")
 
 
-def robot_param_arrays(engine: Engine) -> tuple[np.ndarray, np.ndarray]:
-    """Fresh read-only ``(B, N, 5)`` robot parameters and ``(B, N, 4)`` drawn factors of ``engine``.
+def robot_param_arrays(engine: Engine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fresh read-only ``(B, N, 5)`` robot parameters, ``(B, N, 4)`` drawn factors and ``(B, N, MAX_EVENTS, 6)``
+    drawn events of ``engine``.
 
     They change only at a reset: callers build them after each reset and reuse them while stepping.
     """
     p = engine.params
     params = np.stack([p.m, p.inertia, p.r, p.b, p.wheel_inertia], axis=-1)
     factors = np.stack([engine.param_factors[k] for k in PARAM_FACTOR_NAMES], axis=-1)
+    table = events_of(engine)
+    events = np.broadcast_to(table[:, None], (table.shape[0], engine.n_robots, *table.shape[1:]))
     params.flags.writeable = False
     factors.flags.writeable = False
-    return params, factors
+    return params, factors, events
 
 
 def batched_infos(
@@ -73,6 +82,8 @@ def batched_infos(
     factors: np.ndarray,
     lateral_velocity: np.ndarray | None = None,
     slipping: np.ndarray | None = None,
+    *,
+    events: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """Every :data:`INFO_KEYS` entry for all ``B`` environments (arrays of the engine, not copied): the one
     builder of the info of both faces, the PettingZoo environment and :class:`BatchedEnv`.
@@ -84,7 +95,11 @@ def batched_infos(
     :param factors: ``(B, N, 4)`` from :func:`robot_param_arrays`.
     :param lateral_velocity: ``(B, N)`` lateral velocities the entries describe (default: the engine's).
     :param slipping: ``(B, N)`` skid flags the entries describe (default: the engine's).
+    :param events: ``(B, N, MAX_EVENTS, 6)`` from :func:`robot_param_arrays` (default: the engine's current ones).
     """
+    if events is None:
+        events = robot_param_arrays(engine)[2]
+    code = active_events(events[:, 0], res.time, engine.config.control_dt, engine.n_robots)
     return {
         "pose": state[..., : THETA + 1],
         "velocity": state[..., V : V + 2],
@@ -100,12 +115,14 @@ def batched_infos(
         "slipping": engine.slipping if slipping is None else slipping,
         "robot_params": params,
         "param_factors": factors,
+        "event": code,
+        "events": events,
         "time": res.time,
         "termination_reason": res.reason,
     }
 
 
-_SHARED_ROWS = ("robot_params", "param_factors")  # read-only arrays rebuilt at each reset: no copy needed
+_SHARED_ROWS = ("robot_params", "param_factors", "events")  # read-only arrays rebuilt at each reset: no copy needed
 
 
 def agent_infos(batched: dict[str, np.ndarray], agents: list[str], index: dict[str, int]) -> dict[str, dict[str, Any]]:

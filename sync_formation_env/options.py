@@ -14,6 +14,7 @@ and the engine calls only the hooks an option overrides:
 | hook | called | does |
 |---|---|---|
 | :meth:`~EngineOption.reset` | at a reset, for the environments reset | clears the option's memory |
+| :meth:`~EngineOption.draw` | at a reset, after ``reset``, with the reset environments' generators | draws the episode's randomness (e.g. disturbance events) |
 | :meth:`~EngineOption.command` | once per control step | command (saturated torques or ``(v, ω)``) -> the command that reaches the drives (e.g. a delay) |
 | :meth:`~EngineOption.motor_torque` | every physics step | commanded wheel torque -> applied wheel torque (e.g. motor lag) |
 | :meth:`~EngineOption.forces` | every physics step, before integrating | adds wheel-torque equivalents and lateral forces to the :class:`PhysicsStep` |
@@ -29,6 +30,7 @@ wrote (slip reads the pushes' lateral force) comes after it.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
@@ -51,7 +53,7 @@ PHYSICS_HOOKS = ("command", "motor_torque", "forces", "after_physics", "finish")
 #: the hooks that act on what the robots observe, in calling order
 OBSERVATION_HOOKS = ("measure", "amend_observation")
 #: every hook of :class:`EngineOption`, in calling order
-HOOKS = ("reset", *PHYSICS_HOOKS, *OBSERVATION_HOOKS)
+HOOKS = ("reset", "draw", *PHYSICS_HOOKS, *OBSERVATION_HOOKS)
 
 
 @dataclass
@@ -147,6 +149,14 @@ class EngineOption:
         """Clear the option's memory of environments ``ids``.
 
         :param ids: indices of the environments reset.
+        """
+
+    def draw(self, ids: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
+        """Draw what the option needs for the new episodes of environments ``ids`` from their generators (after
+        the reset's pose noise and parameter draws, so the streams of options without ``draw`` are unchanged).
+
+        :param ids: indices of the environments reset.
+        :param rngs: their generators, in the order of ``ids``.
         """
 
     def command(self, command: np.ndarray) -> np.ndarray:

@@ -211,7 +211,7 @@ class BatchedEnv:
         self._started = False
         self._no_episode: dict[str, np.ndarray] | None = None
         self._final_state: np.ndarray | None = None
-        self._robot_params, self._param_factors = robot_param_arrays(self.engine)
+        self._robot_params, self._param_factors, self._events = robot_param_arrays(self.engine)
 
     # ------------------------------------------------------------------------------------------
     def reset(self, seed: int | Sequence[int] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -228,7 +228,7 @@ class BatchedEnv:
         # the engine resets in place: keep the arrays handed out with the previous step's infos intact
         self.engine.robot_state = self.engine.robot_state.copy()
         res = self.engine.reset(self._rngs)  # type: ignore[arg-type]
-        self._robot_params, self._param_factors = robot_param_arrays(self.engine)
+        self._robot_params, self._param_factors, self._events = robot_param_arrays(self.engine)
         self._clear_stats(slice(None))
         if self.stagger_starts:
             seeds = [s for s in episode_seeds(seed, self.num_envs) if s is not None]
@@ -238,7 +238,9 @@ class BatchedEnv:
             self._cut[:] = self._episode_limit
         self._final_state = None
         self._started = True
-        infos = batched_infos(self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors)
+        infos = batched_infos(
+            self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors, events=self._events
+        )
         infos["reset_mask"] = np.ones(self.num_envs, dtype=bool)
         return res.obs, infos
 
@@ -267,7 +269,7 @@ class BatchedEnv:
             np.maximum(self._ep_err_max, err_norm, out=self._ep_err_max)
             episode = self._episode_stats(res, ids, err_norm, sync_norm)
         obs = res.obs
-        params, factors = self._robot_params, self._param_factors  # the finished episodes' (final info)
+        params, factors, events = self._robot_params, self._param_factors, self._events  # the finished episodes'
         lateral, slipping = self.engine.lateral_velocity, self.engine.slipping
         self._final_state = None
         if ids.size:
@@ -279,8 +281,8 @@ class BatchedEnv:
             self._clear_stats(ids)
             self._cut[ids] = self._episode_limit
             obs = self.engine.reset([self._rngs[j] for j in ids], env_ids=ids).obs  # type: ignore[misc]
-            self._robot_params, self._param_factors = robot_param_arrays(self.engine)
-        infos = batched_infos(self.engine, res, state, params, factors, lateral, slipping)
+            self._robot_params, self._param_factors, self._events = robot_param_arrays(self.engine)
+        infos = batched_infos(self.engine, res, state, params, factors, lateral, slipping, events=events)
         infos["reset_mask"] = done
         infos["final_observation"] = res.obs
         infos["episode"] = episode
