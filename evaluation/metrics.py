@@ -17,6 +17,15 @@ For each episode (one seed), over its valid instants ``t`` (until it ended) and 
 | ``saturated_fraction`` | fraction of (step, robot, wheel) with ``|τ| >= τ_max`` | – |
 | ``terminated`` | 1 if the episode ended early (error bound or non-finite state), else 0 | – |
 | ``return`` | ``Σ_t mean_i r_i(t)``: the mean per-robot return | – |
+| ``formation_cost`` | ``J = sqrt(mean ‖e_i‖² + w_ε·mean ‖ε_i‖²)`` over robots and the instants from the first event's start (whole episode without events); ``w_ε`` = ``sync_weight`` (default 1) | m |
+| ``rms_position_error_after_event`` | ``sqrt(mean ‖e_i‖²)`` over the same window | m |
+| ``rms_sync_error_after_event`` | ``sqrt(mean ‖ε_i‖²)`` over the same window | m |
+| ``peak_sync_error_after_event`` | mean over the episode's events of ``max_i ‖ε_i‖`` from the event's start until the next one starts (or the episode ends); NaN without events | m |
+| ``recovery_time`` | mean over the events that recover of the time from an event's end until ``max_i ‖ε_i‖ <= recovery_threshold`` (default 0.05 m); NaN if none recovers | s |
+| ``unrecovered_events`` | events after whose end ``max_i ‖ε_i‖`` never came back under the threshold before the episode ended | – |
+| ``closest_approach`` | ``min_{t, i<j} ‖q_i − q_j‖`` over the episode (the physics has no collisions) | m |
+| ``close_approaches`` | times a pair of robots came closer than ``contact_distance`` (default ``2b`` = 1.5 m: two bodies of half-width ``b`` touch) | – |
+| ``events`` | number of drawn events | – |
 
 ε_i is the synchronisation error in the shape's scaled coordinates (``c_i e_i − c_{i+1} e_{i+1}``),
 so it is in metres of the *reference* shape and can be much larger than the position errors where
@@ -59,7 +68,11 @@ METRIC_NAMES = (
     "rms_position_error", "peak_position_error", "final_position_error",
     "rms_sync_error", "peak_sync_error", "final_sync_error",
     "rms_sync_error_after_startup", "peak_sync_error_after_startup", "settling_time", "control_effort", "saturated_fraction", "terminated", "return",
+    "formation_cost", "rms_position_error_after_event", "rms_sync_error_after_event", "peak_sync_error_after_event",
+    "recovery_time", "unrecovered_events", "closest_approach", "close_approaches", "events",
 )  # fmt: skip
+#: the formation metrics' defaults: ``w_ε`` of ``formation_cost``, the ``recovery_time`` threshold [m]
+DEFAULT_SYNC_WEIGHT, DEFAULT_RECOVERY_THRESHOLD = 1.0, 0.05
 
 
 def _episode(tr: Trace, j: int, settle_tol: float, startup_time: float) -> dict[str, float]:
@@ -99,15 +112,84 @@ def _episode(tr: Trace, j: int, settle_tol: float, startup_time: float) -> dict[
     }
 
 
-def episode_metrics(trace: Trace, settle_tol: float = 0.05, startup_time: float = 1.0) -> list[dict[str, float]]:
+def _formation(
+    tr: Trace, j: int, sync_weight: float, threshold: float, contact: float | None
+) -> dict[str, float]:
+    """The event and formation metrics of episode ``j`` (module table)."""
+    ok = tr.valid[:, j]
+    t = tr.time[ok]
+    e2 = np.sum(tr.position_error[ok, j] ** 2, axis=-1)  # (T, N)
+    s2 = np.sum(tr.sync_error[ok, j] ** 2, axis=-1)
+    s_max = np.sqrt(s2.max(axis=1))
+    ev = np.zeros((0, 6)) if tr.events is None else tr.events[j][tr.events[j][:, 0] != 0]
+    t0 = float(ev[:, 2].min()) if ev.size else 0.0
+    win = t >= t0 - 1e-9
+    if not win.any():  # the episode ended before its first event
+        win = np.zeros_like(win)
+        win[-1] = True
+    me, ms = float(e2[win].mean()), float(s2[win].mean())
+    peaks, recoveries, unrecovered = [], [], 0
+    starts = np.sort(ev[:, 2]) if ev.size else np.zeros(0)
+    for start, end in ev[:, 2:4]:
+        nxt = starts[starts > start + 1e-9]
+        stop = float(nxt[0]) if nxt.size else math.inf
+        during = (t >= start - 1e-9) & (t < stop)
+        if during.any():
+            peaks.append(float(s_max[during].max()))
+        after = np.flatnonzero((t >= end - 1e-9) & (s_max <= threshold))
+        if after.size:
+            recoveries.append(float(t[after[0]] - end))
+        else:
+            unrecovered += 1
+    q = tr.position[ok, j]  # (T, N, 2)
+    n = q.shape[1]
+    iu = np.triu_indices(n, 1)
+    d = np.linalg.norm(q[:, :, None] - q[:, None, :], axis=-1)[:, iu[0], iu[1]]  # (T, pairs)
+    if contact is None:
+        contact = 2.0 * float(np.max(tr.config.robot.half_axle))
+    close = d < contact
+    entries = int(close[0].sum() + np.sum(close[1:] & ~close[:-1]))
+    return {
+        "formation_cost": math.sqrt(me + sync_weight * ms),
+        "rms_position_error_after_event": math.sqrt(me),
+        "rms_sync_error_after_event": math.sqrt(ms),
+        "peak_sync_error_after_event": float(np.mean(peaks)) if peaks else math.nan,
+        "recovery_time": float(np.mean(recoveries)) if recoveries else math.nan,
+        "unrecovered_events": float(unrecovered),
+        "closest_approach": float(d.min()),
+        "close_approaches": float(entries),
+        "events": float(len(ev)),
+    }
+
+
+def episode_metrics(
+    trace: Trace,
+    settle_tol: float = 0.05,
+    startup_time: float = 1.0,
+    *,
+    sync_weight: float = DEFAULT_SYNC_WEIGHT,
+    recovery_threshold: float = DEFAULT_RECOVERY_THRESHOLD,
+    contact_distance: float | None = None,
+) -> list[dict[str, float]]:
     """One dict of :data:`METRIC_NAMES` per episode (seed), in the order of ``trace.seeds``.
 
     :param settle_tol: the error bound [m] of ``settling_time``.
     :param startup_time: ``t_s`` [s] (finite, >= 0) from which the ``*_after_startup`` metrics count.
+    :param sync_weight: ``w_ε`` of ``formation_cost`` (>= 0; a task's :class:`~sync_formation_env.tasks.RankingMetric`).
+    :param recovery_threshold: the ε level [m] (> 0) that ends a ``recovery_time``.
+    :param contact_distance: the centre distance [m] (> 0) counted by ``close_approaches`` (default ``2b``).
     """
     check_positive("settle_tol [m]", settle_tol)
     check_nonneg("startup_time [s]", startup_time)
-    return [_episode(trace, j, settle_tol, float(startup_time)) for j in range(trace.seeds.size)]
+    check_nonneg("sync_weight", sync_weight)
+    check_positive("recovery_threshold [m]", recovery_threshold)
+    if contact_distance is not None:
+        check_positive("contact_distance [m]", contact_distance)
+    return [
+        {**_episode(trace, j, settle_tol, float(startup_time)),
+         **_formation(trace, j, float(sync_weight), float(recovery_threshold), contact_distance)}
+        for j in range(trace.seeds.size)
+    ]  # fmt: skip
 
 
 def summarise(episodes: list[dict[str, float]]) -> dict[str, dict[str, float]]:
@@ -117,7 +199,7 @@ def summarise(episodes: list[dict[str, float]]) -> dict[str, dict[str, float]]:
     """
     out: dict[str, dict[str, float]] = {}
     for name in METRIC_NAMES:
-        x = np.array([ep[name] for ep in episodes], dtype=float)
+        x = np.array([ep.get(name, math.nan) for ep in episodes], dtype=float)
         x = x[np.isfinite(x)]
         if x.size == 0:
             out[name] = {"mean": math.nan, "ci95": math.nan, "n": 0}

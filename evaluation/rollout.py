@@ -15,6 +15,7 @@ import numpy as np
 from baselines.policy import Policy
 from sync_formation_env.config import EnvConfig
 from sync_formation_env.engine import Engine
+from sync_formation_env.events import events_of
 
 __all__ = ["Trace", "run_episodes"]
 
@@ -37,6 +38,8 @@ class Trace:
     :param seeds: ``(B,)`` the seeds.
     :param velocity: ``(T, B, N, 2)`` the robots' forward speed v [m/s] and yaw rate ω [rad/s] (the true state;
         ``None`` in traces made by hand).
+    :param events: ``(B, MAX_EVENTS, 6)`` the episodes' drawn events (:mod:`sync_formation_env.events`; all zero
+        without events; ``None`` in traces made by hand).
     """
 
     time: np.ndarray
@@ -52,6 +55,7 @@ class Trace:
     config: EnvConfig
     seeds: np.ndarray
     velocity: np.ndarray | None = None
+    events: np.ndarray | None = None
 
 
 def run_episodes(
@@ -74,6 +78,7 @@ def run_episodes(
     B = int(seeds_arr.size)
     engine = Engine(config, B)
     res = engine.reset([np.random.default_rng(int(s)) for s in seeds_arr])
+    events = events_of(engine)
     policy.reset(B)
     keys = ("position", "desired", "position_error", "sync_error", "torque", "velocity")
     rec: dict[str, list[np.ndarray]] = {k: [] for k in keys}
@@ -124,4 +129,5 @@ def run_episodes(
         reason=reason,
         config=config,
         seeds=seeds_arr,
+        events=events,
     )

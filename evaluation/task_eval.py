@@ -26,7 +26,7 @@ from baselines import CASCADE_POLICY_NAMES, POLICY_NAMES, VELOCITY_POLICY_NAMES
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.tasks import Task, make_task, task_ids
 
-from .metrics import episode_metrics, summarise
+from .metrics import DEFAULT_SYNC_WEIGHT, episode_metrics, summarise
 from .registry import load_policy
 from .rollout import run_episodes
 
@@ -35,7 +35,7 @@ __all__ = [
     "task_episodes", "main",
 ]  # fmt: skip
 
-SPLITS = ("validation", "test", "train_formations")
+SPLITS = ("validation", "test", "generalisation", "train_formations")
 
 
 def runs_on_reference(task: Task, policy: str) -> bool:
@@ -100,14 +100,16 @@ def evaluate_on_task(
         episode], "summary": {metric: {"mean", "ci95", "n"}}}``.
     """
     t, pairs = task_episodes(task, policy, split, max_episodes)
+    w = t.metric.sync_weight if t.metric.name == "formation_cost" else DEFAULT_SYNC_WEIGHT
     eps: list[dict[str, float]] = []
     for cfg, seeds in episode_batches(pairs):
-        eps += episode_metrics(run_episodes(cfg, load_policy(policy, cfg), seeds))
+        eps += episode_metrics(run_episodes(cfg, load_policy(policy, cfg), seeds), sync_weight=w)
     cfg = pairs[0][0]
     return {
         "task": t.id,
         "policy": policy,
         "split": split,
+        "metric": t.metric.name,
         "control_dt": cfg.control_dt,
         "interface": cfg.action_interface,
         "seeds": [s for _, s in pairs],
@@ -130,6 +132,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         p.error(str(exc))
     shown = ("rms_position_error", "final_position_error", "rms_sync_error", "terminated")
+    if make_task(args.task).metric.name != "rms_position_error":
+        shown = (make_task(args.task).metric.name, "rms_position_error_after_event", "rms_sync_error_after_event",
+                 "peak_sync_error_after_event", "recovery_time", "closest_approach", "terminated")  # fmt: skip
     print("| policy | " + " | ".join(shown) + " |")
     print("|---" * (len(shown) + 1) + "|")
     for r in results:

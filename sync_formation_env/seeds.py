@@ -8,6 +8,8 @@
   configuration, a checkpoint, a hyper-parameter — is made on these.
 * **Test seeds** (:data:`TEST_SEEDS`, 2 000 000 – 2 000 031): used once, for a final table, after
   every choice is made; nothing that selects reads them.
+* **Generalisation seeds** (:data:`GENERALISATION_SEEDS`, 4 000 000 – 4 000 031): the test episodes of a task's
+  generalisation split (an event kind or magnitude range that training and validation never draw), used once.
 * ``baselines.evaluate``'s default seeds (:data:`DEFAULT_EVAL_SEEDS`, 100–104) are development
   seeds: neither training streams nor the validation or test sets.
 
@@ -20,7 +22,7 @@ from collections.abc import Iterable
 
 __all__ = [
     "TRAIN_SEED_OFFSET", "TRAIN_SEED_STRIDE", "MAX_TRAIN_SEEDS", "TRAINING_STREAM_RANGE", "VALIDATION_SEEDS",
-    "TEST_SEEDS", "DEFAULT_EVAL_SEEDS", "training_stream_seeds", "check_disjoint_from_training",
+    "TEST_SEEDS", "GENERALISATION_SEEDS", "DEFAULT_EVAL_SEEDS", "training_stream_seeds", "check_disjoint_from_training",
 ]  # fmt: skip
 
 TRAIN_SEED_OFFSET = 1_000_000  #: first training stream
@@ -29,6 +31,7 @@ MAX_TRAIN_SEEDS = 1000  #: training seeds 0 .. MAX_TRAIN_SEEDS - 1
 TRAINING_STREAM_RANGE = range(TRAIN_SEED_OFFSET, TRAIN_SEED_OFFSET + TRAIN_SEED_STRIDE * MAX_TRAIN_SEEDS)
 TEST_SEEDS: tuple[int, ...] = tuple(range(2_000_000, 2_000_032))  #: the final table only, used once
 VALIDATION_SEEDS: tuple[int, ...] = tuple(range(3_000_000, 3_000_016))  #: every selection
+GENERALISATION_SEEDS: tuple[int, ...] = tuple(range(4_000_000, 4_000_032))  #: generalisation split, used once
 DEFAULT_EVAL_SEEDS = "100-104"  #: ``baselines.evaluate --seeds`` default: development seeds
 
 

@@ -37,10 +37,14 @@ from typing import Any
 
 from .config import EnvConfig, RewardWeights
 from .disturbances import DisturbanceSpec
+from .events import EventFamily, EventSpec
+from .formation import LineCentre
 from .scenarios import make_config
-from .seeds import TEST_SEEDS, VALIDATION_SEEDS
+from .seeds import GENERALISATION_SEEDS, TEST_SEEDS, VALIDATION_SEEDS
 
 __all__ = [
+    "RANKING_METRICS",
+    "RankingMetric",
     "Task",
     "TaskSpec",
     "TASKS",
@@ -53,6 +57,47 @@ __all__ = [
 
 
 _RESET_NOISE = {"init_position_noise": 0.05, "init_heading_noise": 0.05}
+
+#: the metrics a task can rank on (lower is better): the keys of ``evaluation.metrics``
+RANKING_METRICS = ("rms_position_error", "formation_cost")
+RANKING_WINDOWS = ("episode", "first_event")
+
+
+@dataclass(frozen=True)
+class RankingMetric:
+    """What a task ranks policies on (lower is better), computed on the physical trajectory.
+
+    ``rms_position_error``: ``sqrt(mean_{t,i} ‖e_i‖²)`` over the whole episode. ``formation_cost``:
+    ``J = sqrt(mean_{t,i} ‖e_i‖² + w_ε · mean_{t,i} ‖ε_i‖²)`` over the robots and over the instants from
+    ``window`` on (``"first_event"``: from the start of the episode's first drawn event, so that the start-up
+    transient does not dominate).
+
+    :param name: one of :data:`RANKING_METRICS`.
+    :param sync_weight: ``w_ε`` of the formation cost (>= 0; 0 for ``rms_position_error``).
+    :param window: ``"episode"`` or ``"first_event"`` (the formation cost's).
+    """
+
+    name: str = "rms_position_error"
+    sync_weight: float = 0.0
+    window: str = "episode"
+
+    def __post_init__(self) -> None:
+        if self.name not in RANKING_METRICS:
+            raise ValueError(f"RankingMetric.name must be one of {RANKING_METRICS}, got {self.name!r}")
+        if self.window not in RANKING_WINDOWS:
+            raise ValueError(f"RankingMetric.window must be one of {RANKING_WINDOWS}, got {self.window!r}")
+        w = self.sync_weight
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 <= w < math.inf:
+            raise ValueError(f"RankingMetric.sync_weight must be a finite number >= 0, got {w!r}")
+        if self.name == "rms_position_error" and (w != 0 or self.window != "episode"):
+            raise ValueError("rms_position_error is over the whole episode and has no sync_weight")
+
+    def describe(self) -> str:
+        """One line for the task table."""
+        if self.name == "rms_position_error":
+            return "RMS e"
+        window = "from the first event" if self.window == "first_event" else "whole episode"
+        return f"J, w_ε = {self.sync_weight:g}, {window}"
 
 
 @dataclass(frozen=True)
@@ -76,6 +121,10 @@ class TaskSpec:
     :param validation_formations: formation seeds of the validation episodes, never trained on (one
         episode each, with the matching validation seed).
     :param test_formations: formation seeds of the test episodes (one each, with the matching test seed).
+    :param metric: what the task ranks on (:class:`RankingMetric`; default RMS position error).
+    :param generalisation_settings: settings of the ``"generalisation"`` split (e.g. an event kind that training
+        and validation never draw); empty: the task has no such split.
+    :param generalisation_seeds: its episodes (one per test formation on a procedural task).
     """
 
     name: str
@@ -92,6 +141,9 @@ class TaskSpec:
     train_formations: tuple[int, ...] = ()
     validation_formations: tuple[int, ...] = ()
     test_formations: tuple[int, ...] = ()
+    metric: RankingMetric = field(default_factory=RankingMetric)
+    generalisation_settings: Mapping[str, Any] = field(default_factory=dict)
+    generalisation_seeds: tuple[int, ...] = GENERALISATION_SEEDS
 
     @property
     def id(self) -> str:
@@ -147,10 +199,21 @@ class Task:
     def episodes(self, split: str, *, reference: bool = False) -> list[tuple[EnvConfig, int]]:
         """``(settings, episode seed)`` of every episode of ``split``.
 
-        :param split: ``"validation"``, ``"test"``, or (procedural tasks) ``"train_formations"`` — the test
-            seeds on the formations trained on, to measure the generalisation gap.
+        :param split: ``"validation"``, ``"test"``, ``"generalisation"`` (tasks with generalisation settings: the
+            test formations under those settings, on :data:`~sync_formation_env.seeds.GENERALISATION_SEEDS`) or
+            (procedural tasks) ``"train_formations"`` — the test seeds on the formations trained on, to measure
+            the generalisation gap.
         :param reference: the analytic torque laws' settings (:meth:`reference_config`) instead.
         """
+        if split == "generalisation" and self.spec.generalisation_settings:
+            configs = [dataclasses.replace(c, **self.spec.generalisation_settings)
+                       for c in self.formation_configs("test")]  # fmt: skip
+            if reference:
+                configs = [self._reference_of(c) for c in configs]
+            seeds = self.spec.generalisation_seeds
+            if not self.spec.procedural:
+                return [(configs[0], s) for s in seeds]
+            return [(configs[k % len(configs)], s) for k, s in enumerate(seeds[: len(configs)])]
         if split == "validation":
             seeds, which = self.validation_seeds, "validation"
         elif split == "test":
@@ -158,9 +221,7 @@ class Task:
         elif split == "train_formations" and self.spec.procedural:
             seeds, which = self.test_seeds, "train"
         else:
-            raise ValueError(
-                f"split must be 'validation', 'test' or, for a procedural task, 'train_formations'; got {split!r}"
-            )
+            raise ValueError(f"split must be one of {self.splits} for task {self.id}, got {split!r}")
         configs = self.formation_configs(which)
         if reference:
             configs = [self._reference_of(c) for c in configs]
@@ -171,6 +232,21 @@ class Task:
     @property
     def id(self) -> str:
         return self.spec.id
+
+    @property
+    def splits(self) -> tuple[str, ...]:
+        """The evaluation splits of this task."""
+        out = ("validation", "test")
+        if self.spec.generalisation_settings:
+            out += ("generalisation",)
+        if self.spec.procedural:
+            out += ("train_formations",)
+        return out
+
+    @property
+    def metric(self) -> RankingMetric:
+        """What the task ranks on."""
+        return self.spec.metric
 
     @property
     def overridden(self) -> bool:
@@ -356,14 +432,92 @@ def _register_suite() -> None:
     )
 
 
+#: the events of the formation tasks (training, validation and test): every kind, weak wheels only
+FORMATION_EVENTS = EventSpec(
+    families=(
+        EventFamily("held_back", magnitude=(100.0, 250.0), duration=(1.0, 2.0)),
+        EventFamily("wheel_fault", magnitude=(0.1, 0.3), duration=(1.0, 2.0)),
+        EventFamily("kick", magnitude=(10.0, 25.0)),
+        EventFamily("frozen", duration=(0.5, 1.5)),
+    ),
+    count=(1, 3),
+    window=(3.0, 6.5),
+)
+#: the generalisation split's events: stalled wheels (a factor never drawn in training) and harder drags
+FORMATION_GENERALISATION_EVENTS = dataclasses.replace(
+    FORMATION_EVENTS,
+    families=(
+        EventFamily("held_back", magnitude=(250.0, 400.0), duration=(1.0, 2.0)),
+        EventFamily("wheel_fault", magnitude=(0.0, 0.05), duration=(1.0, 2.0)),
+        EventFamily("kick", magnitude=(10.0, 25.0)),
+        EventFamily("frozen", duration=(0.5, 1.5)),
+    ),
+)
+#: the formation tasks' ranking: the formation cost with w_ε = 1 from the first event on
+FORMATION_METRIC = RankingMetric("formation_cost", sync_weight=1.0, window="first_event")
+#: their reward: the bounded one with the synchronisation term as heavy as the position term and sharp at the
+#: scale of the errors ranked (σ_ε = 0.2 m: an ε of 4 cm costs 0.04 a step, six times the position term's)
+FORMATION_REWARD = RewardWeights.bounded(sync=1.0, sync_scale=0.2)
+
+
+#: the formation tasks' centre path: the paper's shape drives along x at 0.4 m/s (on a static formation the
+#: robots are at rest once the shape has settled, and a drag, a weak wheel or a freeze would change nothing)
+FORMATION_CENTRE = LineCentre(start=(0.0, 0.0), velocity=(0.4, 0.0))
+
+
+def _register_formation_tasks() -> None:
+    from .procedural import FormationRanges, formation_seeds
+
+    note = ("the paper's shapes driving at 0.4 m/s; 1-3 events (held back, weak wheel, kick, frozen) on random "
+            "robots from t = 3 s")  # fmt: skip
+    moving = dataclasses.replace(make_config("paper").formation, centre=FORMATION_CENTRE)
+    events: dict[str, Any] = {"reward": FORMATION_REWARD, "events": FORMATION_EVENTS, **_RESET_NOISE}
+    settings = {**events, "formation": moving}
+    generalisation = {"events": FORMATION_GENERALISATION_EVENTS}
+    for interface, dt in (("torque", 0.005), ("velocity", 0.05)):
+        short = "vel" if interface == "velocity" else "torque"
+        register_task(
+            TaskSpec(
+                name=f"formation-{short}-{_ms(dt)}",
+                version=0,
+                scenario="paper",
+                action_interface=interface,
+                control_dt=dt,
+                description=note,
+                settings=settings,
+                metric=FORMATION_METRIC,
+                generalisation_settings=generalisation,
+            )
+        )
+    register_task(
+        TaskSpec(
+            name="formation-procedural-vel-50ms",
+            version=0,
+            scenario="paper",
+            action_interface="velocity",
+            control_dt=0.05,
+            description="drawn formations (as procedural-vel-50ms) with the formation tasks' events",
+            settings=events,
+            metric=FORMATION_METRIC,
+            generalisation_settings=generalisation,
+            formations=FormationRanges(n_robots=(4, 4)),
+            train_formations=formation_seeds("train", 16),
+            validation_formations=formation_seeds("validation", 32)[16:],
+            test_formations=formation_seeds("test", 64)[32:],
+        )
+    )
+
+
 _register_suite()
+_register_formation_tasks()
 
 
 def task_table() -> str:
     """The Markdown table of the registered tasks (every version), as in ``docs/tasks.md``."""
     rows = [
-        "| id | scenario | actions | control step | robots | horizon | test / validation episodes | what it tests |",
-        "|---|---|---|---|---|---|---|---|",
+        "| id | scenario | actions | control step | robots | horizon | test / validation episodes | ranked on | "
+        "what it tests |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for tid in task_ids(latest_only=False):
         t = make_task(tid)
@@ -371,7 +525,7 @@ def task_table() -> str:
         rows.append(
             f"| `{tid}` | `{t.spec.scenario}` | {c.action_interface} | {c.control_dt * 1000:g} ms "
             f"({c.frame_skip} × {c.dt * 1000:g} ms) | {c.n_robots} | {c.horizon:g} s ({c.max_steps} steps) | "
-            f"{len(t.test_seeds)} / {len(t.validation_seeds)} | {t.spec.description} |"
+            f"{len(t.test_seeds)} / {len(t.validation_seeds)} | {t.metric.describe()} | {t.spec.description} |"
         )
     return "\n".join(rows)
 

@@ -23,13 +23,18 @@ GOLDEN = {
     "slippery-vel-50ms-v0": "90cb98ead9b4381e",
     "procedural-vel-50ms-v0": "fa16dd13f0fe9f42",
     "paper-torque-50ms-v0": "fed3a8bbcd97b683",
+    "formation-torque-5ms-v0": "71b24513d1530de7",
+    "formation-vel-50ms-v0": "52f3463b48514096",
+    "formation-procedural-vel-50ms-v0": "42f2371993614336",
 }
 
 
-def rollout_hash(task_id: str, seconds: float = 3.5) -> str:
+def rollout_hash(task_id: str, seconds: float | None = None) -> str:
     """Two episodes (the first two test seeds), random actions from a fixed generator, 3.5 s (past the
-    first pushes of ``slippery``)."""
+    first pushes of ``slippery``); 8 s on a task with drawn events (past the last start of the window)."""
     task = make_task(task_id)
+    if seconds is None:
+        seconds = 8.0 if task.config.events.enabled else 3.5
     steps = round(seconds / task.config.control_dt)
     env = task.batched_env(2)
     obs, _ = env.reset(seed=list(task.test_seeds[:2]))
