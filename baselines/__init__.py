@@ -56,7 +56,19 @@ DEFAULT_GAINS = "default"
 VELOCITY_POLICY_NAMES: tuple[str, ...] = ("velocity_tracking",)
 
 #: the velocity-level cascade and its ablation (:mod:`baselines.cascade`; either interface)
-CASCADE_POLICY_NAMES: tuple[str, ...] = ("synchronous-cascade", "uncoupled-cascade", "uncoupled-cascade-scheduled")
+#: cascade laws whose gains the formation sweep (``evaluation.formation_sweep``) found on the formation tasks'
+#: validation episodes, each with its ablation that keeps the same own gain ``1 + s|c_i|`` and drops the neighbours:
+#: ``-swept`` is the best point on ``formation-vel-50ms-v0`` (Λ = 2, s = 1, κ = 0.5), ``-swept-fast`` on
+#: ``formation-torque-5ms-v0`` (Λ = 4, s = 0.5, κ = 0.5); keywords of :class:`~baselines.cascade.CascadeGains`
+SWEPT_CASCADE_GAINS: dict[str, dict[str, float]] = {
+    "synchronous-cascade-swept": {"lam": 2.0, "k_ref": 0.5, "k_self": 0.5},
+    "uncoupled-cascade-swept": {"lam": 2.0, "k_ref": 0.0, "k_self": 1.0},
+    "synchronous-cascade-swept-fast": {"lam": 4.0, "k_ref": 0.5, "k_self": 0.0},
+    "uncoupled-cascade-swept-fast": {"lam": 4.0, "k_ref": 0.0, "k_self": 0.5},
+}
+CASCADE_POLICY_NAMES: tuple[str, ...] = (
+    "synchronous-cascade", "uncoupled-cascade", "uncoupled-cascade-scheduled", *SWEPT_CASCADE_GAINS,
+)  # fmt: skip
 
 POLICY_NAMES: tuple[str, ...] = (
     ("synchronous", "uncoupled", "zero", "random", *VELOCITY_POLICY_NAMES)
@@ -89,7 +101,10 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
     if name in CASCADE_POLICY_NAMES:
         from .cascade import CascadeController, CascadeGains
 
-        gains = kwargs.pop("gains", None) or CascadeGains(k_self=0.5 if name.endswith("-scheduled") else 0.0)
+        gains = kwargs.pop("gains", None) or (
+            CascadeGains(**SWEPT_CASCADE_GAINS[name]) if name in SWEPT_CASCADE_GAINS
+            else CascadeGains(k_self=0.5 if name.endswith("-scheduled") else 0.0)
+        )  # fmt: skip
         if kwargs:
             raise ValueError(f"the cascade laws take only gains=, got {sorted(kwargs)}")
         return CascadeController(config, gains.uncoupled() if name.startswith("uncoupled") else gains)
