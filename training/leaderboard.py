@@ -8,12 +8,13 @@ Protocol, for every cell (task × learner) of a grid:
 1. **Analytic references.** Every analytic law that fits the task (``zero``, ``synchronous``,
    ``uncoupled`` on the task's 5 ms torque reference; ``velocity_tracking`` on velocity tasks at the
    task's own rate) is evaluated on the task's validation episodes; the one with the lowest RMS position
-   error (``zero`` excluded) is the task's **best analytic law**. Every law is then evaluated on the test
+   error (``zero`` excluded; a task that declares another ranking metric, e.g. the formation tasks'
+   ``formation_cost``, ranks on that) is the task's **best analytic law**. Every law is then evaluated on the test
    episodes for the table.
 2. **Training.** Each (learner, training seed) is one trial of :func:`training.tune_runner.run_trials`
    (Ray Tune; one CPU each). Residual learners sit on the task's best *torque* law.
 3. **Selection.** The final model and every checkpoint of a run are evaluated on the validation
-   episodes; the one with the lowest RMS position error is kept (its robot-steps are reported).
+   episodes; the one with the lowest value of the task's ranking metric is kept (its robot-steps are reported).
 4. **Test.** The kept policy is evaluated once, deterministically, on the task's 32 test episodes.
 5. **Aggregation.** A learned row is the mean over training seeds of each seed's test mean, with a 95 %
    Student-t interval over seeds; an analytic row (one deterministic law) has its interval over episodes.
@@ -33,6 +34,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import math
 import shutil
 import tempfile
 import time
@@ -101,15 +103,28 @@ def analytic_references(
     val = {law: evaluate_on_task(task_id, law, "validation", max_episodes=max_episodes)
            for law in analytic_candidates(task_id, variants)}  # fmt: skip
 
+    metric = make_task(task_id).metric.name  # each task ranks on its own metric
+
     def best_of(names: Sequence[str]) -> str:
         cands = [n for n in names if n != "zero"]
-        return min(cands, key=lambda n: val[n]["summary"]["rms_position_error"]["mean"])
+        return min(cands, key=lambda n: _score(val[n], metric))
 
     best = best_of(list(val))
     best_torque = best_of([n for n in val if val[n]["interface"] == "torque"])  # a residual task's base
     shown = list(dict.fromkeys([*_laws_for(task_id), best_torque, best]))
     test = {law: evaluate_on_task(task_id, law, "test", max_episodes=max_episodes) for law in shown}
-    return {"best": best, "best_torque": best_torque, "candidates": list(val), "validation": val, "test": test}
+    out = {"best": best, "best_torque": best_torque, "metric": metric, "candidates": list(val), "validation": val,
+           "test": test}  # fmt: skip
+    if "generalisation" in make_task(task_id).splits:
+        out["generalisation"] = {law: evaluate_on_task(task_id, law, "generalisation", max_episodes=max_episodes)
+                                 for law in shown}  # fmt: skip
+    return out
+
+
+def _score(result: dict[str, Any], metric: str) -> float:
+    """The mean of ``metric`` in an evaluation result; an episode that ended early counts as the worst (inf)."""
+    x = result["summary"][metric]["mean"]
+    return math.inf if not math.isfinite(x) else x
 
 
 # --- learned runs --------------------------------------------------------------------------------
@@ -146,13 +161,17 @@ def select_and_test(run_dir: str | Path, task_id: str, max_episodes: int | None 
     :returns: ``{"robot_steps", "validation": [(steps, rms e)], "test": result}`` for the kept model.
     """
     run_dir = Path(run_dir)
+    task = make_task(task_id)
     scores = []
     for steps, model, rms in _candidates(run_dir):
         r = _evaluate_model(run_dir, model, rms, task_id, "validation", max_episodes)
-        scores.append((steps, r["summary"]["rms_position_error"]["mean"], model, rms))
+        scores.append((steps, _score(r, task.metric.name), model, rms))
     steps, _, model, rms = min(scores, key=lambda s: (s[1], -s[0]))
     test = _evaluate_model(run_dir, model, rms, task_id, "test", max_episodes)
-    out = {"robot_steps": steps, "validation": [(s[0], s[1]) for s in scores], "test": test}
+    out = {"robot_steps": steps, "metric": task.metric.name, "validation": [(s[0], s[1]) for s in scores],
+           "test": test}  # fmt: skip
+    if "generalisation" in task.splits:
+        out["generalisation"] = _evaluate_model(run_dir, model, rms, task_id, "generalisation", max_episodes)
     if make_task(task_id).spec.procedural:  # the generalisation gap: the same model on the formations it trained on
         out["train_formations"] = _evaluate_model(run_dir, model, rms, task_id, "train_formations", max_episodes)
     return out

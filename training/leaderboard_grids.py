@@ -414,6 +414,17 @@ def _grid_robust() -> list[Cell]:
     ]
 
 
+def _grid_formation() -> list[Cell]:
+    """The formation tasks (drawn disturbance events, ranked on the formation cost): MAPPO (centralised critic) and
+    IPPO with the mirror-averaged actor and the potential-based shaping on ``formation-vel-50ms-v0``, and the
+    annealed residual learner over the task's best torque law on ``formation-torque-5ms-v0``; 3 seeds each, the
+    ``paper-vel`` rows' budget rule (20 M robot-steps within 10 minutes a seed)."""
+    m20 = 20_000_000
+    return [Cell("formation-vel-50ms-v0", "mappo_mirror_shaped", (0, 1, 2), m20, 600.0),
+            Cell("formation-vel-50ms-v0", "ippo_mirror_shaped", (0, 1, 2), m20, 600.0),
+            Cell("formation-torque-5ms-v0", "residual_annealed", (0, 1, 2), m20, 600.0)]  # fmt: skip
+
+
 #: named grids: ``smoke`` (CI, a minute), ``measured`` (the numbers of docs/leaderboard.md, about ten hours
 #: on two cores), ``acceptance`` (the rows the benchmark's goals are judged on: 5 seeds, 10 minutes a seed),
 #: ``full`` (every task × every learner that fits it), ``budget`` (the from-scratch learners at 20 M robot-steps
@@ -430,4 +441,5 @@ GRIDS: dict[str, Any] = {
     "shaping": _grid_shaping,
     "procedural": _grid_procedural,
     "robust": _grid_robust,
+    "formation": _grid_formation,
 }

@@ -17,12 +17,15 @@ __all__ = ["ROW_METRICS", "aggregate", "markdown_table", "marl_eval_json", "plot
 
 #: metrics of a leaderboard row (means over the test episodes, then over training seeds)
 ROW_METRICS = ("rms_position_error", "rms_sync_error", "final_position_error", "peak_sync_error", "terminated")
+#: the metrics a row of a task with disturbance events has besides (NaN-free on such tasks only)
+EVENT_ROW_METRICS = ("formation_cost", "rms_position_error_after_event", "rms_sync_error_after_event",
+                     "peak_sync_error_after_event", "recovery_time", "closest_approach", "close_approaches")  # fmt: skip
 
 
 def _row(task_id: str, policy: str, learner: str, per_seed: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
     t = make_task(task_id)
     row: dict[str, Any] = {"task": task_id, "policy": policy, "learner": learner, **extra}
-    for m in ROW_METRICS:
+    for m in ROW_METRICS + (EVENT_ROW_METRICS if t.config.events.enabled else ()):
         if len(per_seed) == 1:  # one law or one seed: the interval is over episodes
             row[m] = per_seed[0]["summary"][m]["mean"]
             row[f"{m}_ci95"] = per_seed[0]["summary"][m]["ci95"]
@@ -41,9 +44,13 @@ def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str
     rows: list[dict[str, Any]] = []
     for task_id, ref in refs.items():
         best = ref["best"]
-        best_rms = ref["test"][best]["summary"]["rms_position_error"]["mean"]
+        metric = ref.get("metric", "rms_position_error")
+        best_test = ref["test"][best]["summary"]
+        gen = ref.get("generalisation", {})
         for law, res in ref["test"].items():
             rows.append(_row(task_id, law, "analytic", [res], robot_steps=0, wall_s=0.0, best_analytic=best))
+            if law in gen:
+                rows[-1]["generalisation"] = gen[law]["summary"][metric]["mean"]
         for (tid, label), runs in learned.items():
             if tid != task_id:
                 continue
@@ -53,6 +60,9 @@ def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str
                        wall_s=float(np.mean([r["wall_s"] for r in runs])),
                        train_robot_steps=int(np.mean([r.get("train_robot_steps", r["robot_steps"]) for r in runs])),
                        base_policy=runs[0].get("base_policy"))  # fmt: skip
+            if all("generalisation" in r for r in runs):
+                x = np.array([r["generalisation"]["summary"][metric]["mean"] for r in runs])
+                row["generalisation"], row["generalisation_ci95"] = float(x.mean()), t_half_width(x)
             if all("train_formations" in r for r in runs):
                 x = np.array([r["train_formations"]["summary"]["rms_position_error"]["mean"] for r in runs])
                 row["rms_position_error_train_formations"] = float(x.mean())
@@ -60,7 +70,14 @@ def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str
             rows.append(row)
         for row in rows:
             if row["task"] == task_id:
-                row["ratio_to_best_analytic"] = row["rms_position_error"] / best_rms
+                row["ranking_metric"] = metric
+                row["ratio_to_best_analytic"] = row[metric] / best_test[metric]["mean"]
+                row["e_ratio_to_best_analytic"] = row["rms_position_error"] / best_test["rms_position_error"]["mean"]
+                row["sync_ratio_to_best_analytic"] = row["rms_sync_error"] / best_test["rms_sync_error"]["mean"]
+                if "generalisation" in row and best in gen:
+                    row["generalisation_ratio_to_best_analytic"] = (
+                        row["generalisation"] / gen[best]["summary"][metric]["mean"]
+                    )
     return rows
 
 
@@ -75,16 +92,21 @@ def _fmt(x: float, ci: float) -> str:
 
 def markdown_table(rows: list[dict[str, Any]]) -> str:
     head = ("| task | policy | interface, step | robot-steps | wall [s] | robot-steps/s | seeds | RMS e [m] | × best | "
-            "RMS ε [m] | final e [m] | early end |")  # fmt: skip
-    lines = [head, "|" + "---|" * 12]
+            "RMS ε [m] | final e [m] | early end | ranked on | × best (ranked) | ε × best | generalisation × best |")  # fmt: skip
+    lines = [head, "|" + "---|" * 16]
     for r in rows:
         mark = " (best analytic)" if r["policy"] == r.get("best_analytic") else ""
+        e_ratio = r.get("e_ratio_to_best_analytic", r["ratio_to_best_analytic"])
+        gen = r.get("generalisation_ratio_to_best_analytic")
+        sync = r.get("sync_ratio_to_best_analytic")
         lines.append(
             f"| `{r['task']}` | {r['policy']}{mark} | {r['interface']}, {r['control_dt'] * 1000:g} ms | "
             f"{r['robot_steps']:,} | {r['wall_s']:.0f} | {_rate(r)} | {r['n_seeds']} | "
-            f"{_fmt(r['rms_position_error'], r['rms_position_error_ci95'])} | {r['ratio_to_best_analytic']:.2f} | "
+            f"{_fmt(r['rms_position_error'], r['rms_position_error_ci95'])} | {e_ratio:.2f} | "
             f"{_fmt(r['rms_sync_error'], r['rms_sync_error_ci95'])} | "
-            f"{_fmt(r['final_position_error'], r['final_position_error_ci95'])} | {r['terminated']:.2f} |"
+            f"{_fmt(r['final_position_error'], r['final_position_error_ci95'])} | {r['terminated']:.2f} | "
+            f"{r.get('ranking_metric', 'rms_position_error')} | {r['ratio_to_best_analytic']:.2f} | "
+            f"{'–' if sync is None else f'{sync:.2f}'} | {'–' if gen is None else f'{gen:.2f}'} |"
         )
     return "\n".join(lines)
 
