@@ -6,8 +6,10 @@
 
 :mod:`evaluation.oracle` optimises the first seconds of torques on a coarse grid with finite
 differences, from the law's own torques, and keeps the law's errors after its horizon. This module
-solves the same problem — the lowest ``Σ_t ‖e_i(t)‖²`` any policy can reach with full knowledge of the
-episode (drawn parameters, initial state, targets) — without those shortcuts, on tasks whose physics is
+searches the same problem — the lowest ``Σ_t ‖e_i(t)‖²`` reachable with full knowledge of the episode (drawn
+parameters, initial state, targets) — without those shortcuts; what it reports is the best torque sequence
+*found*, an upper bound on that optimum (a local optimiser with an iteration cap), not a lower bound on what a
+policy can reach, on tasks whose physics is
 the plain rigid model (``paper``, ``mismatch``, ``noisy``: sensing changes what a policy sees, not the
 physics):
 
