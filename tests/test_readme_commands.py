@@ -354,5 +354,5 @@ def test_environment_page_info_table_is_info_keys():
     assert keys == list(INFO_KEYS)
     for r in rows[2:]:
         shape = INFO_KEYS[r[0].strip("`")][0]
-        assert r[1] == (str(shape[0]) if shape else "1"), r
+        assert r[1] == (" × ".join(str(n) for n in shape) if shape else "1"), r
         assert [r[2], r[3]] == list(INFO_KEYS[r[0].strip("`")][1:]), r
