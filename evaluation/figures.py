@@ -16,7 +16,28 @@ from sync_formation_env.rendering import ROBOT_COLOURS
 
 from .rollout import Trace
 
-__all__ = ["plot_trajectories", "plot_errors", "save_video"]
+__all__ = ["plot_trajectories", "plot_errors", "save_video", "mark_events", "EVENT_LABELS"]
+
+#: event code -> the label the figures give it (:mod:`sync_formation_env.events`)
+EVENT_LABELS = {1: "held back", 2: "wheel fault", 3: "kick", 4: "frozen"}
+
+
+def mark_events(ax, trace: Trace, episode: int = 0, label: bool = False) -> None:
+    """Shade each drawn event's interval on a time axis (a kick: a line), in the colour of its robot."""
+    if trace.events is None:
+        return
+    for kind, robot, start, end, _, _ in trace.events[episode]:
+        if kind == 0:
+            continue
+        c = _colour(int(robot))
+        text = f"{EVENT_LABELS[int(kind)]} (robot {int(robot)})"
+        if end > start:
+            ax.axvspan(start, end, color=c, alpha=0.15, lw=0)
+        else:
+            ax.axvline(start, color=c, alpha=0.6, lw=1, ls="--")
+        if label:
+            ax.annotate(text, (start, 1.0), xycoords=("data", "axes fraction"), fontsize=6, rotation=90,
+                        va="top", ha="right", color=c)  # fmt: skip
 
 
 def _plt():
@@ -80,6 +101,7 @@ def plot_errors(trace: Trace, path: str | Path, episode: int = 0, title: str = "
             ax.plot(t, y[:, i], color=_colour(i), lw=1, label=f"robot {i}")
         ax.set_ylabel(label, fontsize=8)
         ax.grid(alpha=0.3)
+        mark_events(ax, trace, episode)
     for ax in axes[1]:
         ax.set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=7)

@@ -167,7 +167,8 @@ def plot_tradeoff(points: list[dict[str, Any]], path: Path, title: str) -> None:
         ax.set_ylabel("RMS synchronisation error ε from the first event [m]")
         ax.set_title(f"{real} realisation")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+        if mine:
+            ax.legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

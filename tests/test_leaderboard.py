@@ -342,3 +342,30 @@ def test_the_shaping_grid_is_the_budget_grid_with_the_potential_shaping(tmp_path
         other = budget[cfg.name.replace("_shaped_", "_")]
         assert other.potential_shaping == 0.0
         assert dataclasses.replace(other, potential_shaping=10.0, name=cfg.name) == cfg
+
+
+def test_a_formation_task_ranks_its_laws_on_its_own_metric_and_scores_the_generalisation_split(monkeypatch):
+    """On a formation task the best law is the lowest formation cost, even where another law has the lower RMS e;
+    the rows carry the ε ratio beside the e ratio and the generalisation column."""
+    task = "formation-vel-50ms-v0"
+    rms = {"zero": 1.4, "uncoupled-cascade-swept": 0.004, "synchronous-cascade-swept": 0.005}
+    cost = {"zero": 2.0, "uncoupled-cascade-swept": 0.016, "synchronous-cascade-swept": 0.014}
+    splits = []
+
+    def fake(t, policy, split="validation", **kw):
+        splits.append(split)
+        r = _fake_interface(_fake_result(rms.get(policy, 0.3), policy=policy, task=task))
+        r["summary"]["formation_cost"] = {"mean": cost.get(policy, 0.5), "ci95": 0.0, "n": 4}
+        return r
+
+    monkeypatch.setattr(lb, "evaluate_on_task", fake)
+    ref = lb.analytic_references(task)
+    assert ref["metric"] == "formation_cost" and ref["best"] == "synchronous-cascade-swept"
+    assert "generalisation" in splits and set(ref["generalisation"]) == set(ref["test"])
+    rows = lb.aggregate({task: ref}, {})
+    best = next(r for r in rows if r["policy"] == "synchronous-cascade-swept")
+    other = next(r for r in rows if r["policy"] == "uncoupled")
+    assert best["ranking_metric"] == "formation_cost" and best["ratio_to_best_analytic"] == 1.0
+    assert other["ratio_to_best_analytic"] == pytest.approx(0.5 / 0.014)
+    assert "sync_ratio_to_best_analytic" in other and "generalisation_ratio_to_best_analytic" in other
+    assert "formation_cost" in lb.markdown_table(rows)
