@@ -291,10 +291,13 @@ def train(cfg: MappoConfig) -> Path:
 def potential_shaping(e_now: Any, e_next: Any, gamma: float, c: float) -> Any:
     """The potential-based shaping term ``γΦ(s') − Φ(s)`` with ``Φ = −c‖e_i‖`` (Ng, Harada & Russell 1999), per robot.
 
-    Added to the task's reward for training only: the sum over an episode telescopes, so it changes no policy's
-    ranking by the discounted return (up to the last state's potential); it gives a slope toward the target
-    where the bounded reward's position term is flat (‖e‖ beyond about 2σ_e = 1 m). ``e_next`` of an ended
-    episode is its true last state (``final_observation``), so ending with a large error is charged, never paid.
+    Added to the task's reward for training only: the sum over an episode telescopes to ``γ^T Φ(s_T) − Φ(s_0)``.
+    At a truncation (the horizon) that is the potential-based form of Ng et al.; at a **termination** the code
+    keeps ``Φ(s_T) = −c‖e_T‖`` (not ``Φ = 0`` at a terminal state), so the shaped return carries the
+    policy-dependent term ``−γ^T c‖e_T‖``: an early end is charged its error, never paid, and the ranking of
+    policies by the shaped return is that of the task's return only among policies that do not terminate. It
+    gives a slope toward the target where the bounded reward's position term is flat (‖e‖ beyond about
+    2σ_e = 1 m). ``e_next`` of an ended episode is its true last state (``final_observation``).
 
     :param e_now: ``(..., 2)`` position errors of the observations acted on [m].
     :param e_next: ``(..., 2)`` position errors of the next observations [m].

@@ -186,6 +186,11 @@ def load_model_policy(path: str | Path, env_config: EnvConfig) -> ModelPolicy:
     if stats.is_file():
         with np.load(stats) as z:
             mean, var, clip_obs, eps = z["mean"], z["var"], float(z["clip_obs"]), float(z["epsilon"])
+    elif cfg.norm_obs:
+        raise ValueError(
+            f"{path} was trained with normalised observations (norm_obs=True) but {stats.name} is missing beside it: "
+            "run un-normalised it would see inputs it never saw; copy the run's obs_rms.npz next to the model"
+        )
     train_cfg = _training_env_config(cfg)
     if train_cfg.action_interface != env_config.action_interface:
         raise ValueError(
