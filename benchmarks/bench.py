@@ -8,7 +8,7 @@ What it measures (the ``paper`` scenario: N = 4 robots, RK4, dt = 5 ms, no frame
   (plus auto-reset and episode statistics): robot-steps per second for each ``B``;
 * the stable-baselines3 VecEnv (``training.vec_env``, one slot per robot): slot-steps per second;
 * the reference controller's cost per step, if ``baselines.make_policy`` exists;
-* reference points measured in the same run when installed: MPE2 ``simple_spread_v3`` (N = 4,
+* reference points measured in the same run when installed: MPE2 ``simple_spread_v4`` (``_v3`` before mpe2 1.2; N = 4,
   continuous actions, one environment) and VMAS ``navigation`` (4 agents, its default collisions and
   LiDAR, with every agent's dynamics replaced by VMAS's ``DiffDrive``, RK4) at the same ``B``;
 * peak memory of the engine at each ``B`` (``tracemalloc``: numpy's allocations, in MiB).
@@ -215,13 +215,28 @@ def _peak_mib(B: int) -> float:
 
 
 # --- reference simulators ----------------------------------------------------------------------
+#: MPE2's simple_spread modules, newest first (mpe2 1.2 renamed simple_spread_v3 to simple_spread_v4)
+MPE2_SPREAD_MODULES = ("simple_spread_v4", "simple_spread_v3")
+
+
+def mpe2_spread_module() -> Any | None:
+    """The newest ``simple_spread`` module of the installed MPE2 (:data:`MPE2_SPREAD_MODULES`), ``None`` if absent."""
+    import importlib
+
+    for name in MPE2_SPREAD_MODULES:
+        try:
+            return importlib.import_module(f"mpe2.{name}")
+        except ImportError:
+            continue
+    return None
+
+
 def _mpe2(s: BenchSettings) -> Callable[[int], None] | None:
-    """A step function of MPE2's simple_spread_v3 (N = 4, continuous), or ``None`` if not installed."""
-    try:
-        from mpe2 import simple_spread_v3
-    except ImportError:
+    """A step function of MPE2's simple_spread (N = 4, continuous), or ``None`` if not installed."""
+    spread = mpe2_spread_module()
+    if spread is None:
         return None
-    env = simple_spread_v3.parallel_env(N=4, continuous_actions=True, max_cycles=25)
+    env = spread.parallel_env(N=4, continuous_actions=True, max_cycles=25)
     env.reset(seed=s.seed)
     rng = np.random.default_rng(s.seed)
     agents = list(env.possible_agents)
@@ -301,6 +316,8 @@ def _single_env_pair(res: Results, s: BenchSettings) -> None:
             best_mpe = max(best_mpe, _best_rate(mpe, 1.0, s, repeats=1))
     res.pettingzoo_env_steps_per_s = best_pz
     res.mpe2_env_steps_per_s = best_mpe if mpe is not None else None
+    if mpe is not None:
+        res.notes["mpe2_module"] = mpe2_spread_module().__name__.split(".")[-1]
 
 
 def _store_baseline(res: Results, B: int, s: BenchSettings) -> None:
@@ -358,7 +375,7 @@ def format_table(res: Results) -> str:
     lines += [
         "",
         f"PettingZoo parallel_env (N=4, RK4): {_fmt(pz)} env-steps/s{ratio}; "
-        f"MPE2 simple_spread_v3 (N=4, continuous): {mpe_txt} env-steps/s",
+        f"MPE2 {res.notes.get('mpe2_module', 'simple_spread')} (N=4, continuous): {mpe_txt} env-steps/s",
     ]
     lines += [f"note ({k}): {v}" for k, v in res.notes.items()]
     return "\n".join(lines)

@@ -35,7 +35,7 @@ Robots on the initial curve at their desired positions, heading ``initial_headin
 Optional Gaussian pose noise (``init_position_noise``, ``init_heading_noise``; off by default).
 
 ## Episode End
-* Truncation: after ``horizon`` seconds (paper: 10 s = 2000 steps of 5 ms).
+* Truncation: after ``horizon`` seconds (paper: 10 s = 2000 steps of 5 ms), or after ``max_cycles`` steps (PettingZoo's name for it).
 * Termination (all robots together): a robot's ‖e_i‖ exceeds ``max_position_error`` (10 m), the
   state becomes non-finite (it then gets the worst reward: ``reward.NON_FINITE_TERM_REWARD`` per
   weighted term, or each term's lowest value with the bounded reward), or a finite state's observation
@@ -57,6 +57,8 @@ step: the table is :data:`sync_formation_env.info.INFO_KEYS` (and the Info table
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import os
 import sys
@@ -93,12 +95,13 @@ class SyncFormationEnv(ParallelEnv):
         scenario: str | EnvConfig = "paper",
         render_mode: str | None = None,
         render_size: int = 512,
+        max_cycles: int | None = None,
         **settings: Any,
     ) -> None:
         if render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
-        EnvConfig.check_keywords(settings, ("scenario", "render_mode", "render_size"))
-        self.config: EnvConfig = make_config(scenario, **settings)
+        EnvConfig.check_keywords(settings, ("scenario", "render_mode", "render_size", "max_cycles"))
+        self.config: EnvConfig = _with_max_cycles(make_config(scenario, **settings), max_cycles, "horizon" in settings)
         self.render_mode = render_mode
         self.engine = Engine(self.config, batch_size=1)
         self._renderer = Renderer(self.config.formation, size=render_size)
@@ -285,8 +288,23 @@ def _can_show(plt: Any) -> bool:
     )
 
 
+def _with_max_cycles(config: EnvConfig, max_cycles: int | None, horizon_given: bool) -> EnvConfig:
+    """``config`` with ``horizon = max_cycles · control_dt`` (PettingZoo's episode length in steps), or as it is."""
+    if max_cycles is None:
+        return config
+    if isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1:
+        raise ValueError(f"max_cycles must be an integer >= 1 (environment steps per episode), got {max_cycles!r}")
+    if horizon_given:
+        raise ValueError("give either max_cycles (steps) or horizon (seconds), not both")
+    return dataclasses.replace(config, horizon=int(max_cycles) * config.control_dt)
+
+
 def parallel_env(
-    scenario: str | EnvConfig = "paper", render_mode: str | None = None, render_size: int = 512, **settings: Any
+    scenario: str | EnvConfig = "paper",
+    render_mode: str | None = None,
+    render_size: int = 512,
+    max_cycles: int | None = None,
+    **settings: Any,
 ) -> SyncFormationEnv:
     """Make the parallel environment (PettingZoo convention; the same as :class:`SyncFormationEnv`).
 
@@ -294,8 +312,12 @@ def parallel_env(
         :class:`~sync_formation_env.config.EnvConfig`.
     :param render_mode: ``None``, ``"rgb_array"`` (frames as arrays, headless) or ``"human"`` (a matplotlib window).
     :param render_size: frame side [px].
+    :param max_cycles: episode length in environment steps (PettingZoo's name; sets ``horizon = max_cycles ·
+        control_dt``; not together with ``horizon``).
     :param settings: any :class:`~sync_formation_env.config.EnvConfig` field as a keyword override,
         e.g. ``torque_limit=80.0``.
     :raises ValueError: an unknown keyword or an invalid value, naming it.
     """
-    return SyncFormationEnv(scenario=scenario, render_mode=render_mode, render_size=render_size, **settings)
+    return SyncFormationEnv(
+        scenario=scenario, render_mode=render_mode, render_size=render_size, max_cycles=max_cycles, **settings
+    )

@@ -122,20 +122,21 @@ def batched_infos(
     }
 
 
-_SHARED_ROWS = ("robot_params", "param_factors", "events")  # read-only arrays rebuilt at each reset: no copy needed
 
 
 def agent_infos(batched: dict[str, np.ndarray], agents: list[str], index: dict[str, int]) -> dict[str, dict[str, Any]]:
     """Split environment 0 of :func:`batched_infos` into one dict per agent (arrays copied once per key).
 
-    Array entries become the agent's row of a fresh copy; scalar entries Python numbers.
+    Array entries become the agent's row of a fresh, writable copy (the batched ``robot_params``,
+    ``param_factors`` and ``events`` are read-only and shared: tensor libraries warn on non-writable arrays);
+    scalar entries Python numbers.
     """
     rows: list[tuple[str, list]] = []
     for k, v in batched.items():
         if k in PER_ENV_KEYS:
             continue
         x = v[0]
-        rows.append((k, x.tolist() if x.ndim == 1 else list(x if k in _SHARED_ROWS else x.copy())))  # rows in C
+        rows.append((k, x.tolist() if x.ndim == 1 else list(x.copy())))  # rows of one C-ordered copy per key
     per_env = {k: batched[k][0].item() for k in PER_ENV_KEYS}
     out = {}
     for a in agents:

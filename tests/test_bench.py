@@ -74,3 +74,32 @@ def test_cpu_model_names_the_cpu_from_cpuinfo():
     info = Path("/proc/cpuinfo")
     if info.exists() and "model name" in info.read_text():
         assert name in info.read_text()
+
+
+def test_the_mpe2_reference_is_found_under_its_current_module_name(monkeypatch):
+    """mpe2 1.2 renamed simple_spread_v3 to simple_spread_v4: the reference must be found under either name."""
+    import importlib
+    import types
+
+    real = importlib.import_module
+
+    def only(name):
+        def fake(mod, *a, **k):
+            if mod.startswith("mpe2."):
+                if mod == f"mpe2.{name}":
+                    return types.SimpleNamespace(__name__=mod)
+                raise ImportError(mod)
+            return real(mod, *a, **k)
+
+        return fake
+
+    for name in bench.MPE2_SPREAD_MODULES:
+        monkeypatch.setattr(importlib, "import_module", only(name))
+        assert bench.mpe2_spread_module().__name__ == f"mpe2.{name}"
+    monkeypatch.setattr(importlib, "import_module", only("simple_spread_v99"))
+    assert bench.mpe2_spread_module() is None
+    monkeypatch.undo()
+    if importlib.util.find_spec("mpe2") is not None:  # installed (the bench extra): the real module steps
+        step = bench._mpe2(bench.BenchSettings(sizes=(1,), seconds=0.01, repeats=1))
+        assert step is not None
+        step(0)

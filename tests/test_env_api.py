@@ -132,3 +132,30 @@ def test_early_termination_on_error_bound_with_reason():
     assert TERMINATION_REASONS[infos["robot_0"]["termination_reason"]] == "position_error_bound"
     assert max(np.linalg.norm(i["position_error"]) for i in infos.values()) > 0.05
     assert env.agents == []
+
+
+def test_pettingzoo_max_cycles_test_passes_and_infos_are_writable():
+    """``max_cycles`` (PettingZoo's episode length in steps) is an alias of ``horizon = max_cycles · control_dt``;
+    every array in an agent's info is a writable copy (tensor libraries warn on read-only arrays)."""
+    from pettingzoo.test import max_cycles_test
+
+    import sync_formation_env.sync_formation_v0 as mod
+    from sync_formation_env import parallel_env
+
+    max_cycles_test(mod)
+    env = parallel_env("mismatch", max_cycles=7)
+    assert env.config.max_steps == 7
+    _, infos = env.reset(seed=0)
+    for _ in range(2):
+        for info in infos.values():
+            for k, v in info.items():
+                if isinstance(v, np.ndarray):
+                    assert v.flags.writeable, k
+        infos = env.step({a: env.action_space(a).sample() for a in env.agents})[4]
+    infos["robot_0"]["robot_params"][0] = -1.0  # a user's change stays in that dict
+    assert env.step({a: env.action_space(a).sample() for a in env.agents})[4]["robot_0"]["robot_params"][0] > 0
+    for bad, match in ((0, "max_cycles must be an integer >= 1"), (2.5, "max_cycles must be an integer >= 1")):
+        with pytest.raises(ValueError, match=match):
+            parallel_env(max_cycles=bad)
+    with pytest.raises(ValueError, match="not both"):
+        parallel_env(max_cycles=5, horizon=2.0)

@@ -98,6 +98,10 @@ def test_smoke_training_saves_a_loadable_model(tmp_path, algo, mode):
     trace = run_episodes(env_cfg, policy, [100])
     assert trace.position_error.shape[0] == env_cfg.max_steps + 1 and np.isfinite(trace.position_error).all()
     assert np.all(np.abs(trace.torque) <= env_cfg.torque_limit + 1e-9)
+    if algo == "ppo" and mode == "scratch":  # norm_obs=True without its statistics: refused, never run un-normalised
+        (run / "obs_rms.npz").unlink()
+        with pytest.raises(ValueError, match="norm_obs=True.*obs_rms.npz is missing"):
+            load_policy(str(run / "model.zip"), env_cfg)
 
 
 def test_residual_model_starts_at_the_baseline(tmp_path):
