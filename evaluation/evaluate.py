@@ -1,7 +1,7 @@
 """Evaluate named policies (or model files) on named scenarios over several seeds.
 
-``python -m evaluation.evaluate --scenario paper --out results/paper`` (console script
-``sync-formation-evaluate``) writes into ``--out``:
+``python -m evaluation.evaluate --out results/main`` (the main job: :data:`DEFAULT_POLICIES` on the ``paper`` and
+``disturbed`` scenarios; console script ``sync-formation-evaluate``) writes into ``--out``:
 
 * ``episodes.csv``, ``episodes.json`` — one row per (policy, scenario, torque limit, seed) with every
   metric of :mod:`evaluation.metrics`;
@@ -49,14 +49,25 @@ from .rollout import run_episodes
 __all__ = ["main", "parse_seeds", "evaluate", "figure_tag", "check_out_dir", "check_policy_specs"]
 
 VIZ_HINT = "pip install 'sync-formation-env[viz]'"
+#: the main job: the paper's run, and the disturbed formation where the coupling changes the outcome
+DEFAULT_SCENARIOS = ("paper", "disturbed")
+#: the synchronous controller and its ablation, and the cascade law that is best on the formation tasks with its
+#: own-gain ablation
+DEFAULT_POLICIES = ("synchronous", "uncoupled", "synchronous-cascade-swept", "uncoupled-cascade-swept")
 
 _TABLE_METRICS = (
     ("rms_position_error", "RMS e [m]"), ("peak_position_error", "peak e [m]"), ("final_position_error", "final e [m]"),
     ("rms_sync_error", "RMS ε [m]"), ("peak_sync_error", "peak ε [m]"), ("final_sync_error", "final ε [m]"),
     ("rms_sync_error_after_startup", "RMS ε, t ≥ t_s [m]"), ("peak_sync_error_after_startup", "peak ε, t ≥ t_s [m]"),
     ("settling_time", "settle [s]"), ("control_effort", "RMS τ [N·m]"), ("saturated_fraction", "sat."),
-    ("terminated", "early end"), ("return", "return"),
+    ("terminated", "early end"), ("return", "return"), ("formation_cost", "J [m]"),
+    ("peak_sync_error_after_event", "peak ε, events [m]"),
 )  # fmt: skip
+#: synchronisation errors below this [m] are round-off (e.g. a symmetric team whose ε is exactly 0 in exact
+#: arithmetic): the table and Fig. 3 show them as 0
+SYNC_FLOOR = 1e-9
+_SYNC_COLUMNS = {"rms_sync_error", "peak_sync_error", "final_sync_error", "rms_sync_error_after_startup",
+                 "peak_sync_error_after_startup", "peak_sync_error_after_event"}  # fmt: skip
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -227,10 +238,12 @@ def evaluate(
         for seed, ep in zip(seeds, eps, strict=True):
             rows.append({**tag, "seed": seed, **ep})
         stats = summarise(eps)
+        distinct = len({np.round(trace.position[:, j], 12).tobytes() for j in range(len(seeds))})
         summary.append(
             {
                 **tag,
                 "seeds": len(seeds),
+                "distinct_episodes": distinct,
                 "startup_time": startup_time,
                 **{k: stats[k]["mean"] for k in METRIC_NAMES},
                 **{f"{k}_ci95": stats[k]["ci95"] for k in METRIC_NAMES},
@@ -276,17 +289,25 @@ def _write(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]])
     (out / "summary.json").write_text(json.dumps(safe_summary, indent=1))
     head = ["policy", "scenario", "τ_max [N·m]"] + [h for _, h in _TABLE_METRICS]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    same = sorted({r["scenario"] for r in summary if r["seeds"] > 1 and r.get("distinct_episodes") == 1})
     for r in summary:
         cells = [r["policy"], r["scenario"], _fmt(r["torque_limit"])]
         for k, _ in _TABLE_METRICS:
             m, ci = r[k], r[f"{k}_ci95"]
+            if k in _SYNC_COLUMNS and math.isfinite(m) and abs(m) < SYNC_FLOOR:
+                cells.append("0")  # round-off, not a signal
+                continue
             shown = math.isfinite(ci) and ci > 1e-9 * abs(m) + 1e-15  # not round-off between identical runs
             cells.append(f"{_fmt(m)} ± {_fmt(ci)}" if shown else _fmt(m))
         lines.append("| " + " | ".join(cells) + " |")
     n = summary[0]["seeds"] if summary else 0
+    identical = (f" On {', '.join(f'`{x}`' for x in same)} every seed gives the same episode (the preset draws "
+                 "nothing: no reset noise, no events), so there is no ± to give." if same else "")  # fmt: skip
     note = (
         f"\nMean ± 95% half-width over {n} seeds (no ± where all seeds agree; metrics: evaluation/metrics.py; "
-        "ε in the shape's scaled coordinates; t_s: the start-up left out; settle '–': never within 5 cm).\n"
+        "ε in the shape's scaled coordinates, below 1e-9 m shown as 0 (round-off); t_s: the start-up left out; "
+        "settle '–': never within 5 cm; J: the formation cost, w_ε = 1, from the first event on (the whole "
+        f"episode without events); peak ε, events: mean over the drawn events, '–' without events).{identical}\n"
     )
     (out / "summary.md").write_text("\n".join(lines) + "\n" + note)
 
@@ -294,10 +315,11 @@ def _write(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]])
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m evaluation.evaluate", description=__doc__.split("\n\n")[0],
                                 formatter_class=DefaultsHelpFormatter)  # fmt: skip
-    p.add_argument("--policy", nargs="+", default=["synchronous", "uncoupled"],
+    p.add_argument("--policy", nargs="+", default=list(DEFAULT_POLICIES),
                    help=f"policy names or model files; names: {', '.join(POLICY_NAMES)}")  # fmt: skip
     p.add_argument(
-        "--scenario", nargs="+", default=["paper"], help=f"scenario names or 'all' ({', '.join(scenario_names())})"
+        "--scenario", nargs="+", default=list(DEFAULT_SCENARIOS),
+        help=f"scenario names or 'all' ({', '.join(scenario_names())})",
     )
     p.add_argument("--seeds", default="100-104", help="count N (0..N-1), list '3,7,11' or range '10-14'")
     p.add_argument("--out", default="results/eval", help="output folder")

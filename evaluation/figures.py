@@ -93,6 +93,7 @@ def plot_errors(trace: Trace, path: str | Path, episode: int = 0, title: str = "
     t = trace.time[ok]
     e = trace.position_error[ok, episode]
     s = trace.sync_error[ok, episode]
+    s = np.where(np.linalg.norm(s, axis=-1, keepdims=True) < 1e-9, 0.0, s)  # round-off shown as 0, not as a signal
     fig, axes = plt.subplots(2, 2, figsize=(8, 5), dpi=90, sharex=True)
     panels = ((e[..., 0], "position error $e_x$ [m]"), (e[..., 1], "position error $e_y$ [m]"),
               (s[..., 0], r"sync error $\varepsilon_x$ [m]"), (s[..., 1], r"sync error $\varepsilon_y$ [m]"))  # fmt: skip

@@ -7,6 +7,7 @@
 | ``mismatch`` | as ``paper`` | as ``paper`` | fixed at origin | model mismatch: per-robot mass ×U(0.7, 1.3), body inertia ×U(0.6, 1.4), wheel radius and half axle ×U(0.95, 1.05) drawn at reset; torque limit 30 N·m (instead of 50) |
 | ``noisy`` | as ``paper`` | as ``paper`` | fixed at origin | sensing: noise std 1 cm (x, y), 0.01 rad (θ), 0.02 m/s (v), 0.02 rad/s (ω); neighbour messages 4 steps (20 ms) late, 20 % dropped per link |
 | ``slippery`` | as ``paper`` | as ``paper`` | fixed at origin | grip μ = 0.3 (robots skid when ‖λ1‖ > 94 N); lateral impulse 20 N·s on robot 0 at 3 s, 60 N step push along x on robot 2 for 5–6 s, periodic 20 N·m yaw torque (1 s period) on robot 1 for 2–6 s |
+| ``disturbed`` | as ``paper`` | as ``paper`` | along x at 0.4 m/s | formation keeping under disturbance: 1–3 events per episode drawn from its seed (:data:`FORMATION_EVENTS`: held back, weak wheel, kick, frozen) on random robots from t = 3 s; reset noise 5 cm / 0.05 rad, so seeds differ (the formation tasks' scenario) |
 | ``large`` | 32, evenly spaced (:func:`~sync_formation_env.formation.default_phi`) | a = 8 ± 1 m (period 10 s), b = 6 m, m = 1 ± 0.3 (period 8 s) | circle of radius 3 m, period 30 s (0.63 m/s) | scale and trajectory tracking of the whole group, 15 s |
 """
 
@@ -21,12 +22,49 @@ import numpy as np
 
 from .config import EnvConfig
 from .disturbances import Disturbance, DisturbanceSpec
-from .formation import CircleCentre, ExponentialApproach, FixedCentre, FormationSpec, Sinusoid, default_phi
+from .events import EventFamily, EventSpec
+from .formation import (
+    CircleCentre,
+    ExponentialApproach,
+    FixedCentre,
+    FormationSpec,
+    LineCentre,
+    Sinusoid,
+    default_phi,
+)
 from .randomisation import DomainRandomisation
 from .sensing import SensingSpec
 from .slip import SlipSpec
 
-__all__ = ["SCENARIOS", "make_config", "register_scenario", "scenario_names"]
+__all__ = [
+    "SCENARIOS", "FORMATION_EVENTS", "FORMATION_GENERALISATION_EVENTS", "FORMATION_CENTRE", "make_config",
+    "register_scenario", "scenario_names",
+]  # fmt: skip
+
+#: the events of ``disturbed`` (and of the formation tasks' training, validation and test): every kind, weak wheels
+FORMATION_EVENTS = EventSpec(
+    families=(
+        EventFamily("held_back", magnitude=(100.0, 250.0), duration=(1.0, 2.0)),
+        EventFamily("wheel_fault", magnitude=(0.1, 0.3), duration=(1.0, 2.0)),
+        EventFamily("kick", magnitude=(10.0, 25.0)),
+        EventFamily("frozen", duration=(0.5, 1.5)),
+    ),
+    count=(1, 3),
+    window=(3.0, 6.5),
+)
+#: the formation tasks' generalisation split: stalled wheels (a factor never drawn in training) and harder drags
+FORMATION_GENERALISATION_EVENTS = dataclasses.replace(
+    FORMATION_EVENTS,
+    families=(
+        EventFamily("held_back", magnitude=(250.0, 400.0), duration=(1.0, 2.0)),
+        EventFamily("wheel_fault", magnitude=(0.0, 0.05), duration=(1.0, 2.0)),
+        EventFamily("kick", magnitude=(10.0, 25.0)),
+        EventFamily("frozen", duration=(0.5, 1.5)),
+    ),
+)
+#: ``disturbed``'s centre path: the paper's shape drives along x at 0.4 m/s (on a static formation the robots are
+#: at rest once the shape has settled, and a drag, a weak wheel or a freeze would change nothing)
+FORMATION_CENTRE = LineCentre(start=(0.0, 0.0), velocity=(0.4, 0.0))
 
 
 def _paper() -> EnvConfig:
@@ -98,6 +136,17 @@ def _slippery() -> EnvConfig:
     )
 
 
+def _disturbed() -> EnvConfig:
+    paper = _paper()
+    return dataclasses.replace(
+        paper,
+        formation=dataclasses.replace(paper.formation, centre=FORMATION_CENTRE),
+        events=FORMATION_EVENTS,
+        init_position_noise=0.05,
+        init_heading_noise=0.05,
+    )
+
+
 def _large() -> EnvConfig:
     return EnvConfig(
         n_robots=32,
@@ -119,6 +168,7 @@ SCENARIOS: dict[str, Callable[[], EnvConfig]] = {
     "mismatch": _mismatch,
     "noisy": _noisy,
     "slippery": _slippery,
+    "disturbed": _disturbed,
     "large": _large,
 }
 

@@ -37,8 +37,8 @@ from typing import Any
 
 from .config import EnvConfig, RewardWeights
 from .disturbances import DisturbanceSpec
-from .events import EventFamily, EventSpec
-from .formation import LineCentre
+from .scenarios import FORMATION_EVENTS as _FORMATION_EVENTS
+from .scenarios import FORMATION_GENERALISATION_EVENTS as _FORMATION_GENERALISATION_EVENTS
 from .scenarios import make_config
 from .seeds import GENERALISATION_SEEDS, TEST_SEEDS, VALIDATION_SEEDS
 
@@ -432,27 +432,9 @@ def _register_suite() -> None:
     )
 
 
-#: the events of the formation tasks (training, validation and test): every kind, weak wheels only
-FORMATION_EVENTS = EventSpec(
-    families=(
-        EventFamily("held_back", magnitude=(100.0, 250.0), duration=(1.0, 2.0)),
-        EventFamily("wheel_fault", magnitude=(0.1, 0.3), duration=(1.0, 2.0)),
-        EventFamily("kick", magnitude=(10.0, 25.0)),
-        EventFamily("frozen", duration=(0.5, 1.5)),
-    ),
-    count=(1, 3),
-    window=(3.0, 6.5),
-)
-#: the generalisation split's events: stalled wheels (a factor never drawn in training) and harder drags
-FORMATION_GENERALISATION_EVENTS = dataclasses.replace(
-    FORMATION_EVENTS,
-    families=(
-        EventFamily("held_back", magnitude=(250.0, 400.0), duration=(1.0, 2.0)),
-        EventFamily("wheel_fault", magnitude=(0.0, 0.05), duration=(1.0, 2.0)),
-        EventFamily("kick", magnitude=(10.0, 25.0)),
-        EventFamily("frozen", duration=(0.5, 1.5)),
-    ),
-)
+#: the formation tasks' events (:data:`~sync_formation_env.scenarios.FORMATION_EVENTS`, the ``disturbed``
+#: scenario's) and their generalisation split's
+FORMATION_EVENTS, FORMATION_GENERALISATION_EVENTS = _FORMATION_EVENTS, _FORMATION_GENERALISATION_EVENTS
 #: the formation tasks' ranking: the formation cost with w_ε = 1 from the first event on
 FORMATION_METRIC = RankingMetric("formation_cost", sync_weight=1.0, window="first_event")
 #: their reward: the bounded one with the synchronisation term as heavy as the position term and sharp at the
@@ -460,19 +442,13 @@ FORMATION_METRIC = RankingMetric("formation_cost", sync_weight=1.0, window="firs
 FORMATION_REWARD = RewardWeights.bounded(sync=1.0, sync_scale=0.2)
 
 
-#: the formation tasks' centre path: the paper's shape drives along x at 0.4 m/s (on a static formation the
-#: robots are at rest once the shape has settled, and a drag, a weak wheel or a freeze would change nothing)
-FORMATION_CENTRE = LineCentre(start=(0.0, 0.0), velocity=(0.4, 0.0))
-
-
 def _register_formation_tasks() -> None:
     from .procedural import FormationRanges, formation_seeds
 
     note = ("the paper's shapes driving at 0.4 m/s; 1-3 events (held back, weak wheel, kick, frozen) on random "
             "robots from t = 3 s")  # fmt: skip
-    moving = dataclasses.replace(make_config("paper").formation, centre=FORMATION_CENTRE)
-    events: dict[str, Any] = {"reward": FORMATION_REWARD, "events": FORMATION_EVENTS, **_RESET_NOISE}
-    settings = {**events, "formation": moving}
+    settings: dict[str, Any] = {"reward": FORMATION_REWARD, **_RESET_NOISE}
+    events = {**settings, "events": FORMATION_EVENTS}
     generalisation = {"events": FORMATION_GENERALISATION_EVENTS}
     for interface, dt in (("torque", 0.005), ("velocity", 0.05)):
         short = "vel" if interface == "velocity" else "torque"
@@ -480,7 +456,7 @@ def _register_formation_tasks() -> None:
             TaskSpec(
                 name=f"formation-{short}-{_ms(dt)}",
                 version=0,
-                scenario="paper",
+                scenario="disturbed",
                 action_interface=interface,
                 control_dt=dt,
                 description=note,
