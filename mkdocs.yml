@@ -16,6 +16,8 @@ nav:
   - Performance: performance.md
   - Reinforcement learning: rl.md
   - Leaderboard: leaderboard.md
+  - Formation under disturbance: formation.md
+  - Submit your own policy: submit.md
   - MAPPO: mappo.md
   - Command-line scripts: cli.md
   - Development: development.md

@@ -10,14 +10,24 @@ The metrics (:mod:`evaluation.metrics`) are computed on the physical trajectory,
 same footing.
 
     python -m evaluation.task_eval --task paper-vel-50ms-v0 --policy uncoupled runs/x/model.zip --split validation
+
+**Submitting a policy.** ``--policy my_module:make_policy`` evaluates a user's own policy (``make_policy(config)``
+returns a :class:`~baselines.Policy` or a callable ``obs -> action``; :mod:`evaluation.registry`), and ``--row
+row.json`` writes one leaderboard row per policy in the leaderboard's schema (:mod:`evaluation.rows`), compared
+with ``--best-law`` (evaluated on the same episodes) when given:
+
+    python -m evaluation.task_eval --task formation-vel-50ms-v0 --policy my_module:make_policy \
+        --split test --best-law synchronous-cascade-swept --row row.json
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,12 +37,13 @@ from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.tasks import Task, make_task, task_ids
 
 from .metrics import DEFAULT_SYNC_WEIGHT, episode_metrics, summarise
-from .registry import load_policy
+from .registry import check_policy_spec, load_policy
+from .rows import add_ratios, result_row
 from .rollout import run_episodes
 
 __all__ = [
     "SPLITS", "add_episode_arguments", "episode_batches", "evaluate_on_task", "runs_on_reference", "split_seeds",
-    "task_episodes", "main",
+    "task_episodes", "submission_rows", "check_output_file", "main",
 ]  # fmt: skip
 
 SPLITS = ("validation", "test", "generalisation", "train_formations")
@@ -126,9 +137,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     add_episode_arguments(p, ("zero", "uncoupled", "synchronous"))
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
+    p.add_argument("--row", default=None, help="write leaderboard rows (evaluation.rows' schema) to this JSON file")
+    p.add_argument("--best-law", default=None,
+                   help="an analytic law to compare with (evaluated on the same episodes; the rows get its ratios)")  # fmt: skip
     args = p.parse_args(argv)
-    try:
-        results = [evaluate_on_task(args.task, pol, args.split, max_episodes=args.max_episodes) for pol in args.policy]
+    try:  # every input and output checked before the first episode runs
+        task = make_task(args.task)
+        if args.split not in task.splits:
+            raise ValueError(f"--split {args.split!r} does not exist on {task.id}; splits: {', '.join(task.splits)}")
+        for spec in [*args.policy, *([args.best_law] if args.best_law else [])]:
+            check_policy_spec(spec)
+        if args.best_law is not None and args.best_law not in POLICY_NAMES:
+            raise ValueError(f"--best-law must be a named analytic law, got {args.best_law!r}")
+        for flag, path in (("--json", args.json), ("--row", args.row)):
+            if path is not None:
+                check_output_file(flag, path)
+        results = [evaluate_on_task(task, pol, args.split, max_episodes=args.max_episodes) for pol in args.policy]
+        best = evaluate_on_task(task, args.best_law, args.split, max_episodes=args.max_episodes) if args.best_law else None
     except ValueError as exc:
         p.error(str(exc))
     shown = ("rms_position_error", "final_position_error", "rms_sync_error", "terminated")
@@ -143,7 +168,48 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1, default=lambda x: x.tolist() if isinstance(x, np.ndarray) else str(x))
+    if args.row:
+        rows = submission_rows(task, results, best)
+        with open(args.row, "w") as f:
+            json.dump(rows, f, indent=1)
+        print(f"wrote {len(rows)} leaderboard row(s) to {args.row}")
     return 0
+
+
+def submission_rows(task: Task, results: Sequence[dict[str, Any]], best: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """Leaderboard rows (:func:`evaluation.rows.result_row`) of evaluated policies, with the ratios to ``best``.
+
+    :param results: :func:`evaluate_on_task` results, one per policy.
+    :param best: the best analytic law's result on the same episodes (``None``: no ratios).
+    """
+    rows = []
+    for r in results:
+        learner = "analytic" if r["policy"] in POLICY_NAMES else "submitted"
+        row = result_row(task.id, r["policy"], learner, [r], split=r["split"], robot_steps=0, wall_s=0.0,
+                         best_analytic=best["policy"] if best else None)  # fmt: skip
+        if best is not None:
+            add_ratios(row, task.metric.name, best["summary"], None)
+        rows.append(row)
+    return rows
+
+
+def check_output_file(flag: str, path: str) -> None:
+    """Refuse an output file path that cannot be written (a folder, or under a file), before any work.
+
+    :raises ValueError: naming ``flag`` and the problem.
+    """
+    target = Path(path)
+    if target.is_dir():
+        raise ValueError(f"{flag} {path!r} is a folder; give a file path")
+    parent = target.parent
+    for up in (parent, *parent.parents):
+        if up.exists():
+            if not up.is_dir():
+                raise ValueError(f"{flag} {path!r}: {str(up)!r} is a file, not a folder")
+            break
+    if parent.exists() and not os.access(parent, os.W_OK):
+        raise ValueError(f"{flag} {path!r}: the folder {str(parent)!r} is not writable")
+    parent.mkdir(parents=True, exist_ok=True)
 
 
 if __name__ == "__main__":

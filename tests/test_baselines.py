@@ -143,7 +143,11 @@ def test_unknown_policy_and_model_files_fail_clearly(tmp_path):
         evaluation.POLICY_LOADERS.pop(".mdl")
     bare = tmp_path / "bare" / "model.zip"  # a .zip without the trainer's config.json beside it
     bare.parent.mkdir()
-    bare.write_bytes(b"")
+    import zipfile
+
+    with zipfile.ZipFile(bare, "w") as z:  # the members of a stable-baselines3 model, empty
+        z.writestr("data", "{}")
+        z.writestr("policy.pth", b"")
     with pytest.raises(ValueError, match="no config.json beside it"):
         load_policy(str(bare), cfg)
 

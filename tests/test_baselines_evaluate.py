@@ -212,7 +212,8 @@ sys.exit(main({argv!r}))
 
 def test_runs_without_tqdm_and_matplotlib_and_says_which_extra_gives_figures(tmp_path):
     out = tmp_path / "res"
-    code = _WITHOUT.format(blocked=["tqdm", "matplotlib"], argv=["--seeds", "1", "--steps", "3", "--out", str(out)])
+    argv = ["--seeds", "1", "--steps", "3", "--scenario", "paper", "--policy", "synchronous", "uncoupled", "--out", str(out)]
+    code = _WITHOUT.format(blocked=["tqdm", "matplotlib"], argv=argv)
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "sync-formation-env[viz]" in proc.stderr and "figures skipped" in proc.stderr

@@ -119,3 +119,62 @@ def test_importing_evaluation_does_not_import_training():
     )
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.stdout.strip() == "False", out.stderr
+
+
+def test_a_submitted_policy_gets_a_leaderboard_row_in_the_leaderboards_schema(tmp_path, monkeypatch):
+    """docs/submit.md's example: a ``module:function`` policy, one command, a row with every field the leaderboard
+    writes for a learner (evaluation.rows), its ratios to the law on the same episodes."""
+    import json
+    import re
+    from pathlib import Path
+
+    from evaluation import task_eval
+    from evaluation.rows import EVENT_ROW_METRICS, ROW_METRICS
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "submit.md").read_text()
+    code = re.search(r"```python\n(# my_policy\.py\n.*?)```", page, re.S).group(1)
+    assert len(code.strip().splitlines()) <= 22  # a short example
+    (tmp_path / "my_policy.py").write_text(code)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    row_file = tmp_path / "row.json"
+    argv = ["--task", "formation-vel-50ms-v0", "--policy", "my_policy:make_policy", "--max-episodes", "2",
+            "--best-law", "synchronous-cascade-swept", "--row", str(row_file)]  # fmt: skip
+    assert task_eval.main(argv) == 0
+    (row,) = json.loads(row_file.read_text())
+    assert row["learner"] == "submitted" and row["policy"] == "my_policy:make_policy" and row["n_episodes"] == 2
+    for m in ROW_METRICS + EVENT_ROW_METRICS:
+        assert m in row and f"{m}_ci95" in row, m
+    assert row["ranking_metric"] == "formation_cost" and row["ratio_to_best_analytic"] > 0
+    assert {"e_ratio_to_best_analytic", "sync_ratio_to_best_analytic"} <= set(row)
+
+
+def test_bad_policies_and_outputs_are_refused_before_any_episode(tmp_path, monkeypatch, capsys):
+    """A folder, a garbage or truncated model file, a misspelt name, an output path under a file: one clear line each,
+    before the evaluation starts (so no result is lost)."""
+    from evaluation import task_eval
+
+    ran = []
+    monkeypatch.setattr(task_eval, "evaluate_on_task", lambda *a, **k: ran.append(a) or {})
+    garbage = tmp_path / "g.mappo"
+    garbage.write_bytes(b"\x00\x01 not a torch file" * 10)
+    real = Path(__file__).resolve().parents[1] / "models" / "mappo_mirror_shaped_paper_vel" / "policy.mappo"
+    truncated = tmp_path / "t.mappo"
+    truncated.write_bytes(real.read_bytes()[:1000])
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    cases = [
+        (["--policy", str(real.parent.parent / "ppo_residual_mismatch")], "is a folder, not a policy: pass the model file"),
+        (["--policy", str(garbage)], "is not a model file: expected the policy.mappo"),
+        (["--policy", str(truncated)], "is not a model file"),
+        (["--policy", "syncronous"], "did you mean synchronous"),
+        (["--policy", "nosuchmodule:make"], "cannot import module 'nosuchmodule'"),
+        (["--policy", "zero", "--json", str(afile / "out.json")], "is a file, not a folder"),
+        (["--policy", "zero", "--row", str(tmp_path)], "is a folder; give a file path"),
+        (["--policy", "zero", "--split", "generalisation"], "does not exist on paper-vel-50ms-v0"),
+    ]
+    for extra, match in cases:
+        with pytest.raises(SystemExit) as exc:
+            task_eval.main(["--task", "paper-vel-50ms-v0", *extra])
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and match in err and "Traceback" not in err, (extra, err)
+    assert not ran

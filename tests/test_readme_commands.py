@@ -5,7 +5,9 @@ The commands are read from the files themselves (:data:`PAGES`: ``README.md``, t
 but :data:`NOT_SCANNED`), so a command added later is run too:
 
 * every logical command of a ``bash`` block (``\\`` continuations and multi-line quotes joined; ``&&`` chains
-  split) and every ``python`` block (run as a script) is one test, named by its file and line;
+  split) and every ``python`` block (run as a script) is one test, named by its file and line; a python block
+  whose first line is ``# <name>.py`` is also written as that file into the folders of its page's later blocks
+  (e.g. the policy module that ``docs/submit.md``'s command evaluates);
 * a command (or python block) already shown in an earlier file is skipped there with the place where it
   runs (the README first), so a command repeated on a page runs once;
 * a command whose trailing comment starts with ``# slow`` (e.g. ``# slow: takes minutes``) is skipped
@@ -207,11 +209,15 @@ def _expected_files(argv: list[str], cwd: Path) -> list[Path]:
         return [run / f for f in ("config.json", "model.zip", "obs_rms.npz", "progress.csv", "summary.json")]
     if mod == "benchmarks.bench":
         return [cwd / _flag(args, "--json", "bench_results.json")[0]]
+    if mod == "evaluation.task_eval":
+        return [cwd / f for flag in ("--json", "--row") for f in _flag(args, flag)]
     out = _flag(args, "--out")
     return [cwd / out[0]] if out else []
 
 
 _FOLDERS: dict[tuple[str, int], Path] = {}
+#: the first line of a python block that is also a file of its page's folder (e.g. ``# my_policy.py``)
+NAMED_FILE = re.compile(r"^# (\w+\.py)\n")
 
 
 def _folder(cmd: Command, factory: pytest.TempPathFactory) -> Path:
@@ -220,6 +226,10 @@ def _folder(cmd: Command, factory: pytest.TempPathFactory) -> Path:
         d = factory.mktemp(f"{Path(cmd.file).stem}_block{cmd.block}")
         for name in DATA_LINKS:
             (d / name).symlink_to(ROOT / name, target_is_directory=True)
+        for c in COMMANDS:  # a python block that opens with `# <name>.py` is a file the page's later commands use
+            m = NAMED_FILE.match(c.text)
+            if c.file == cmd.file and c.lang == "python" and c.block < cmd.block and m:
+                (d / m.group(1)).write_text(c.text)
         _FOLDERS[key] = d
     return _FOLDERS[key]
 

@@ -11,33 +11,9 @@ from typing import Any
 import numpy as np
 
 from evaluation.metrics import t_half_width
-from sync_formation_env.tasks import make_task
+from evaluation.rows import EVENT_ROW_METRICS, ROW_METRICS, add_ratios, result_row
 
-__all__ = ["ROW_METRICS", "aggregate", "markdown_table", "marl_eval_json", "plot_curves", "write_outputs"]
-
-#: metrics of a leaderboard row (means over the test episodes, then over training seeds)
-ROW_METRICS = ("rms_position_error", "rms_sync_error", "final_position_error", "peak_sync_error", "terminated")
-#: the metrics a row of a task with disturbance events has besides (NaN-free on such tasks only)
-EVENT_ROW_METRICS = ("formation_cost", "rms_position_error_after_event", "rms_sync_error_after_event",
-                     "peak_sync_error_after_event", "recovery_time", "closest_approach", "close_approaches")  # fmt: skip
-
-
-def _row(task_id: str, policy: str, learner: str, per_seed: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
-    t = make_task(task_id)
-    row: dict[str, Any] = {"task": task_id, "policy": policy, "learner": learner, **extra}
-    for m in ROW_METRICS + (EVENT_ROW_METRICS if t.config.events.enabled else ()):
-        if len(per_seed) == 1:  # one law or one seed: the interval is over episodes
-            row[m] = per_seed[0]["summary"][m]["mean"]
-            row[f"{m}_ci95"] = per_seed[0]["summary"][m]["ci95"]
-        else:
-            x = np.array([r["summary"][m]["mean"] for r in per_seed])
-            row[m], row[f"{m}_ci95"] = float(x.mean()), t_half_width(x)
-    row.setdefault("interface", per_seed[0]["interface"] if per_seed else t.config.action_interface)
-    row.setdefault("control_dt", per_seed[0]["control_dt"] if per_seed else t.config.control_dt)
-    row["n_seeds"] = len(per_seed) if learner != "analytic" else 1
-    row["n_episodes"] = len(per_seed[0]["seeds"]) if per_seed else 0
-    return row
-
+__all__ = ["ROW_METRICS", "EVENT_ROW_METRICS", "aggregate", "markdown_table", "marl_eval_json", "plot_curves", "write_outputs"]
 
 def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
     """Leaderboard rows: analytic laws per task, then learners (means over training seeds)."""
@@ -48,14 +24,14 @@ def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str
         best_test = ref["test"][best]["summary"]
         gen = ref.get("generalisation", {})
         for law, res in ref["test"].items():
-            rows.append(_row(task_id, law, "analytic", [res], robot_steps=0, wall_s=0.0, best_analytic=best))
+            rows.append(result_row(task_id, law, "analytic", [res], robot_steps=0, wall_s=0.0, best_analytic=best))
             if law in gen:
                 rows[-1]["generalisation"] = gen[law]["summary"][metric]["mean"]
         for (tid, label), runs in learned.items():
             if tid != task_id:
                 continue
             tests = [r["test"] for r in runs]
-            row = _row(tid, label, runs[0].get("learner", label), tests, best_analytic=best,
+            row = result_row(tid, label, runs[0].get("learner", label), tests, best_analytic=best,
                        robot_steps=int(np.mean([r["robot_steps"] for r in runs])),
                        wall_s=float(np.mean([r["wall_s"] for r in runs])),
                        train_robot_steps=int(np.mean([r.get("train_robot_steps", r["robot_steps"]) for r in runs])),
@@ -70,14 +46,7 @@ def aggregate(refs: dict[str, Any], learned: dict[tuple[str, str], list[dict[str
             rows.append(row)
         for row in rows:
             if row["task"] == task_id:
-                row["ranking_metric"] = metric
-                row["ratio_to_best_analytic"] = row[metric] / best_test[metric]["mean"]
-                row["e_ratio_to_best_analytic"] = row["rms_position_error"] / best_test["rms_position_error"]["mean"]
-                row["sync_ratio_to_best_analytic"] = row["rms_sync_error"] / best_test["rms_sync_error"]["mean"]
-                if "generalisation" in row and best in gen:
-                    row["generalisation_ratio_to_best_analytic"] = (
-                        row["generalisation"] / gen[best]["summary"][metric]["mean"]
-                    )
+                add_ratios(row, metric, best_test, gen[best]["summary"] if best in gen else None)
     return rows
 
 
