@@ -39,7 +39,7 @@ import numpy as np
 
 from baselines import POLICY_NAMES
 from baselines.synchronous import SynchronousController
-from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env._cli import DefaultsHelpFormatter, prog_name
 from sync_formation_env.scenarios import make_config, scenario_names
 
 from .metrics import METRIC_NAMES, episode_metrics, summarise
@@ -313,7 +313,7 @@ def _write(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]])
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m evaluation.evaluate", description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(prog=prog_name("python -m evaluation.evaluate"), description=__doc__.split("\n\n")[0],
                                 formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--policy", nargs="+", default=list(DEFAULT_POLICIES),
                    help=f"policy names or model files; names: {', '.join(POLICY_NAMES)}")  # fmt: skip
@@ -338,6 +338,11 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Command line: see ``python -m evaluation.evaluate --help``. Returns the exit code (2: bad flags)."""
     p = _parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    for k in range(len(argv) - 1):  # `--seeds -3,-2`: argparse would take the value for an option
+        if argv[k] == "--seeds" and argv[k + 1].startswith("-") and argv[k + 1][1:2].isdigit():
+            argv[k : k + 2] = [f"--seeds={argv[k + 1]}"]
+            break
     args = p.parse_args(argv)
     figures = not args.no_figures
     try:

@@ -3,8 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 
-__all__ = ["DefaultsHelpFormatter"]
+__all__ = ["DefaultsHelpFormatter", "prog_name"]
+
+
+def prog_name(module_form: str) -> str:
+    """The program name for a script's usage line: the console script's name when it was started as one
+    (``sync-formation-evaluate``), else ``module_form`` (``python -m evaluation.evaluate``)."""
+    started = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ""
+    return started if started.startswith("sync-formation-") else module_form
 
 
 class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):

@@ -22,7 +22,9 @@ import importlib
 import sys
 from types import ModuleType
 
-__all__ = ["DISTRIBUTION", "COMPANIONS", "check_companion", "evaluate", "train", "experiment", "tune"]
+__all__ = [
+    "DISTRIBUTION", "COMPANIONS", "check_companion", "require_extra", "evaluate", "train", "experiment", "tune",
+]  # fmt: skip
 
 DISTRIBUTION = "sync-formation-env"
 #: the companion packages, each after the ones it imports
@@ -50,6 +52,33 @@ def check_companion(name: str) -> ModuleType:
     return module
 
 
+def require_extra(extra: str, modules: tuple[str, ...], what: str) -> None:
+    """Exit with one line naming the extra to install when any of ``modules`` is not importable (checked before any
+    work: nothing is computed, written or imported first).
+
+    :param extra: the extra of this distribution that provides them.
+    :param modules: top-level module names.
+    :param what: the command, for the message.
+    """
+    import importlib.util
+
+    missing = [m for m in modules if not _importable(m)]
+    if missing:
+        sys.exit(f"error: {what} needs {', '.join(missing)}: pip install '{DISTRIBUTION}[{extra}]'")
+
+
+def _importable(module: str) -> bool:
+    """Whether ``module`` can be imported (a module set to ``None`` in ``sys.modules`` counts as missing)."""
+    import importlib.util
+
+    if module in sys.modules:
+        return sys.modules[module] is not None
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
 def _run(companion: str, module: str, argv: list[str] | None) -> None:
     for name in COMPANIONS[: COMPANIONS.index(companion) + 1]:  # the companion and those it imports
         try:
@@ -65,8 +94,20 @@ def evaluate(argv: list[str] | None = None) -> None:
 
 
 def train(argv: list[str] | None = None) -> None:
-    """``sync-formation-train``: ``python -m training.train``, after checking the companions."""
-    _run("training", "training.train", argv)
+    """``sync-formation-train``: ``python -m training.train``, after checking the companions; the command line is
+    parsed (``--help`` answered) before torch is imported, and a missing ``train`` extra is one line."""
+    for name in COMPANIONS:
+        try:
+            check_companion(name)
+        except ImportError as exc:
+            sys.exit(f"error: {exc}")
+    from training.config import parse_args
+
+    cfg = parse_args(argv)
+    require_extra("train", ("torch", "stable_baselines3"), "sync-formation-train")
+    from training.train import train as run_training
+
+    print(f"model: {run_training(cfg) / 'model.zip'}")
 
 
 def experiment(argv: list[str] | None = None) -> None:

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env._cli import DefaultsHelpFormatter, prog_name
 from sync_formation_env._validate import check_positive
 from sync_formation_env.seeds import MAX_TRAIN_SEEDS, TRAIN_SEED_STRIDE
 
@@ -294,8 +294,19 @@ class TrainConfig:
         return (make_task(self.task).config if self.task else make_config(self.scenario)).reward.kind
 
     def _check_task(self) -> None:
-        """The task id exists, and residual mode has a torque task under it."""
+        """The task id (or the scenario) exists, residual mode has a torque task under it, and the output folder can
+        be one (checked here, before a run writes anything)."""
+        out = Path(self.out_dir)
+        for up in (out, *out.parents):
+            if up.exists():
+                if not up.is_dir():
+                    raise ValueError(f"out_dir {self.out_dir!r}: {str(up)!r} is a file, not a folder")
+                break
         if not self.task:
+            from sync_formation_env.scenarios import scenario_names
+
+            if self.scenario not in scenario_names():
+                raise ValueError(f"unknown scenario {self.scenario!r}; scenarios: {', '.join(scenario_names())}")
             return
         from sync_formation_env.tasks import make_task
 
@@ -356,7 +367,7 @@ def _str2bool(s: str) -> bool:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m training.train",
+        prog=prog_name("python -m training.train"),
         description="Train PPO or SAC (stable-baselines3) on sync_formation_env with parameter sharing, "
         "as a residual on top of the synchronous controller or from scratch.",
         formatter_class=DefaultsHelpFormatter,

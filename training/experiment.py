@@ -39,7 +39,7 @@ from evaluation import load_policy
 from evaluation.evaluate import parse_seeds
 from evaluation.metrics import episode_metrics, t_half_width
 from evaluation.rollout import run_episodes
-from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env._cli import DefaultsHelpFormatter, prog_name
 from sync_formation_env.scenarios import make_config, scenario_names
 from sync_formation_env.seeds import TEST_SEEDS, VALIDATION_SEEDS, check_disjoint_from_training
 
@@ -276,7 +276,7 @@ def _plot_curves(args: argparse.Namespace, out: Path, results: dict[str, Any]) -
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m training.experiment", description=__doc__,
+    p = argparse.ArgumentParser(prog=prog_name("python -m training.experiment"), description=__doc__,
                                 formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--out", default="runs/experiment", help="experiment folder (runs, results, figures)")
     p.add_argument("--scenarios", nargs="+", default=["mismatch", "noisy"], help="scenario presets")

@@ -45,6 +45,7 @@ from typing import Any
 from baselines import POLICY_NAMES, VELOCITY_POLICY_NAMES
 from evaluation.task_eval import evaluate_on_task
 from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env.companions import require_extra
 from sync_formation_env.tasks import make_task
 
 from .config import TrainConfig
@@ -286,6 +287,7 @@ def main(argv: list[str] | None = None) -> None:
             analytic_candidates(tid, args.variants)
     except ValueError as exc:
         p.error(str(exc))
+    require_extra("ray", ("ray", "torch", "stable_baselines3"), "python -m training.leaderboard")  # before any work
     rows = run_leaderboard(cells, args.out, num_cpus=args.num_cpus, address=args.address,
                            max_episodes=args.max_episodes, resume=not args.no_resume,
                            variants=args.variants)  # fmt: skip

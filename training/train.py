@@ -21,9 +21,18 @@ import csv
 import dataclasses
 import json
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
+
+if __name__ == "__main__":  # the command line is parsed (and --help answered) before torch is imported
+    from training.config import parse_args as _parse_args
+
+    _CLI = _parse_args(sys.argv[1:])
+    from sync_formation_env.companions import require_extra
+
+    require_extra("train", ("torch", "stable_baselines3"), "python -m training.train")
 
 import numpy as np
 import torch
@@ -336,7 +345,7 @@ def train(cfg: TrainConfig, callback: BaseCallback | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> None:
-    cfg = parse_args(argv)
+    cfg = _CLI if argv is None and __name__ == "__main__" else parse_args(argv)
     run = train(cfg)
     print(f"model: {run / 'model.zip'}")
 

@@ -48,7 +48,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env._cli import DefaultsHelpFormatter, prog_name
 
 from .config import MODES, TrainConfig, parse_args
 from .tune_trial import (
@@ -341,7 +341,7 @@ def format_table(rows: list[dict[str, Any]], extra: Sequence[str] = ()) -> str:
 def _build_parser() -> argparse.ArgumentParser:
     from evaluation.evaluate import parse_seeds
 
-    p = argparse.ArgumentParser(prog="python -m training.tune_runner", description=__doc__,
+    p = argparse.ArgumentParser(prog=prog_name("python -m training.tune_runner"), description=__doc__,
                                 formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument(
         "command", choices=("grid", "sweep"), help="grid: every scenario × mode × seed; sweep: sample a space"
