@@ -20,8 +20,7 @@ Named policies (:data:`POLICY_NAMES`):
   feed-forward default and the integral leak unless passed explicitly.
 
 Loading any policy by name or model file (trained models included) is :func:`evaluation.load_policy`;
-this package holds only the analytic laws. ``baselines.load_policy``, ``baselines.register_policy_loader`` and
-``baselines.POLICY_LOADERS`` still resolve, with a :class:`DeprecationWarning` (:mod:`baselines._forwarders`).
+this package holds only the analytic laws.
 """
 
 from __future__ import annotations
@@ -124,9 +123,3 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
             return SynchronousController(config, gains=gains, **kwargs)
     raise ValueError(f"unknown policy {name!r}; named policies: {', '.join(POLICY_NAMES)}")
 
-
-def __getattr__(name: str) -> Any:
-    """The names that moved to :mod:`evaluation` (:data:`baselines._forwarders.NAMES`; removed in 0.2)."""
-    from ._forwarders import moved
-
-    return moved("baselines", name)

@@ -33,7 +33,7 @@ from .scenarios import SCENARIOS, make_config, scenario_names
 from .sensing import SensingSpec
 from .slip import SlipSpec
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: deprecated American spellings -> the names they stand for (same objects)
 _DEPRECATED = {"DomainRandomization": "DomainRandomisation"}

@@ -96,18 +96,7 @@ def evaluate(argv: list[str] | None = None) -> None:
 def train(argv: list[str] | None = None) -> None:
     """``sync-formation-train``: ``python -m training.train``, after checking the companions; the command line is
     parsed (``--help`` answered) before torch is imported, and a missing ``train`` extra is one line."""
-    for name in COMPANIONS:
-        try:
-            check_companion(name)
-        except ImportError as exc:
-            sys.exit(f"error: {exc}")
-    from training.config import parse_args
-
-    cfg = parse_args(argv)
-    require_extra("train", ("torch", "stable_baselines3"), "sync-formation-train")
-    from training.train import train as run_training
-
-    print(f"model: {run_training(cfg) / 'model.zip'}")
+    _run("training", "training.cli", argv)  # its main parses before torch is imported
 
 
 def experiment(argv: list[str] | None = None) -> None:

@@ -10,7 +10,7 @@
   every choice is made; nothing that selects reads them.
 * **Generalisation seeds** (:data:`GENERALISATION_SEEDS`, 4 000 000 – 4 000 031): the test episodes of a task's
   generalisation split (an event kind or magnitude range that training and validation never draw), used once.
-* ``baselines.evaluate``'s default seeds (:data:`DEFAULT_EVAL_SEEDS`, 100–104) are development
+* ``evaluation.evaluate``'s default seeds (:data:`DEFAULT_EVAL_SEEDS`, 100–104) are development
   seeds: neither training streams nor the validation or test sets.
 
 :func:`check_disjoint_from_training` refuses a user-given evaluation set that reaches the training streams.
@@ -32,7 +32,7 @@ TRAINING_STREAM_RANGE = range(TRAIN_SEED_OFFSET, TRAIN_SEED_OFFSET + TRAIN_SEED_
 TEST_SEEDS: tuple[int, ...] = tuple(range(2_000_000, 2_000_032))  #: the final table only, used once
 VALIDATION_SEEDS: tuple[int, ...] = tuple(range(3_000_000, 3_000_016))  #: every selection
 GENERALISATION_SEEDS: tuple[int, ...] = tuple(range(4_000_000, 4_000_032))  #: generalisation split, used once
-DEFAULT_EVAL_SEEDS = "100-104"  #: ``baselines.evaluate --seeds`` default: development seeds
+DEFAULT_EVAL_SEEDS = "100-104"  #: ``evaluation.evaluate --seeds`` default: development seeds
 
 
 def training_stream_seeds(seed: int, num_envs: int) -> list[int]:

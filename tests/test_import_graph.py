@@ -5,8 +5,7 @@ as much as one at the top; so does ``importlib.import_module`` with a literal na
 its own package and the ones below it, never one above; there is no cycle between packages, and none
 between modules either (a lazy cycle such as ``package/__init__`` ↔ one of its modules hides an order
 dependence). Imports under ``if TYPE_CHECKING:`` are left out: they are never executed, only read by type
-checkers (an option's spec names ``EnvConfig`` in its annotations, the config holds the spec). The deprecated forwarding modules (``baselines._forwarders.MODULES``) and the module that
-implements them are exempt by name: their job is to point at the new homes. No module of the packages
+checkers (an option's spec names ``EnvConfig`` in its annotations, the config holds the spec). No module of the packages
 above the environment is longer than :data:`MAX_LINES`.
 """
 
@@ -17,14 +16,12 @@ from pathlib import Path
 
 import pytest
 
-from baselines._forwarders import MODULES as FORWARDERS
-
 ROOT = Path(__file__).resolve().parents[1]
 #: the packages, bottom first: each may import only itself and the ones before it
 LAYERS = ("sync_formation_env", "baselines", "evaluation", "training", "benchmarks")
 RANK = {name: k for k, name in enumerate(LAYERS)}
-#: modules allowed to point upwards: the deprecated forwarders, listed in one place, and the module implementing them
-EXEMPT = frozenset(FORWARDERS) | {"baselines._forwarders"}
+#: modules allowed to point upwards: none (the deprecated forwarders of 0.1 were removed in 0.2)
+EXEMPT: frozenset[str] = frozenset()
 
 
 def _module_name(path: Path) -> str:
@@ -170,11 +167,15 @@ def test_no_cycle_between_modules():
     assert cycle is None, " -> ".join(cycle or [])
 
 
-def test_the_forwarders_exist_and_are_thin():
-    for module in FORWARDERS:
-        path = MODULE_FILES[module]
-        assert len(path.read_text().splitlines()) <= 6, f"{module} should only forward"
-        assert imports_of(module) == {"baselines._forwarders"}
+def test_the_removed_forwarders_are_gone():
+    """0.2 removed the deprecated forwarding modules of ``baselines`` and its forwarded names."""
+    import baselines
+
+    for old in ("rollout", "metrics", "evaluate", "task_eval", "figures", "sync_study", "oracle", "residual",
+                "mappo_policy", "_forwarders"):  # fmt: skip
+        assert f"baselines.{old}" not in MODULE_FILES
+    for name in ("load_policy", "register_policy_loader", "POLICY_LOADERS"):
+        assert not hasattr(baselines, name)
 
 
 #: the longest a module of the packages above the environment may grow (a longer one is split along its seams)

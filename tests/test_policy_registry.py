@@ -1,4 +1,4 @@
-"""The policy registry (``evaluation.registry``): model loaders are plug-ins, and the old paths forward with a warning."""
+"""The policy registry (``evaluation.registry``): model loaders are plug-ins."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 from baselines import make_policy
-from baselines._forwarders import MODULES, NAMES
 from evaluation import registry
 from sync_formation_env import make_config
 
@@ -81,35 +80,6 @@ def test_an_unknown_suffix_and_a_bad_registration_are_refused(tmp_path):
         registry.register_policy_loader("zip", lambda path, config: make_policy("zero", config))
     with pytest.raises(ValueError, match="loader must be callable"):
         registry.register_policy_loader(".x", "not a function")  # type: ignore[arg-type]
-
-
-@pytest.mark.parametrize("old", sorted(MODULES))
-def test_a_deprecated_module_warns_and_holds_the_new_objects(old):
-    sys.modules.pop(old, None)
-    with pytest.warns(DeprecationWarning, match=rf"{old} is deprecated and will be removed in 0\.2: use"):
-        module = importlib.import_module(old)
-    for new in MODULES[old]:
-        target = importlib.import_module(new)
-        for name in target.__all__:
-            assert getattr(module, name) is getattr(target, name), f"{old}.{name}"
-
-
-@pytest.mark.parametrize("name", sorted(NAMES))
-def test_a_deprecated_name_of_baselines_warns_and_forwards(name):
-    import baselines
-    import evaluation
-
-    with pytest.warns(DeprecationWarning, match=rf"baselines\.{name} is deprecated .* use evaluation\.{name}"):
-        assert getattr(baselines, name) is getattr(evaluation, name)
-    with pytest.raises(AttributeError, match="has no attribute 'nothing_here'"):
-        baselines.nothing_here  # noqa: B018
-
-
-def test_a_deprecated_command_runs_the_new_one():
-    proc = subprocess.run([sys.executable, "-W", "default", "-m", "baselines.task_eval", "--help"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
-    assert proc.returncode == 0 and proc.stdout.startswith("usage: python -m evaluation.task_eval"), proc.stderr
-    assert "python -m baselines.task_eval is deprecated" in proc.stderr
 
 
 def test_importing_evaluation_does_not_import_training():

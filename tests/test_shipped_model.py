@@ -8,9 +8,9 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from baselines import load_policy  # noqa: E402
-from baselines.metrics import episode_metrics  # noqa: E402
-from baselines.residual import ModelPolicy  # noqa: E402
-from baselines.rollout import run_episodes  # noqa: E402
+from evaluation.metrics import episode_metrics  # noqa: E402
+from training.model_policy import ModelPolicy  # noqa: E402
+from evaluation.rollout import run_episodes  # noqa: E402
 from sync_formation_env import make_config  # noqa: E402
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "ppo_residual_mismatch" / "model.zip"

@@ -73,7 +73,7 @@ def test_a_shipped_leaderboard_model_reproduces_its_recorded_validation_error(na
     import json
     from pathlib import Path
 
-    from baselines.task_eval import evaluate_on_task
+    from evaluation.task_eval import evaluate_on_task
 
     d = Path(__file__).resolve().parent.parent / "models" / name
     rec = json.loads((d / "summary.json").read_text())

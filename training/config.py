@@ -401,3 +401,4 @@ def parse_args(argv: list[str] | None = None) -> TrainConfig:
     except ValueError as exc:
         build_parser().error(str(exc))
         raise  # pragma: no cover
+

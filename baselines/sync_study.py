@@ -1,5 +1,0 @@
-"""Deprecated: moved to :mod:`evaluation.sync_study`, forwarded until 0.2 (:mod:`baselines._forwarders`)."""
-
-from ._forwarders import forward
-
-forward(globals())
