@@ -3,6 +3,7 @@ one test evaluation, aggregation over training seeds, and the output files (marl
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -369,3 +370,34 @@ def test_a_formation_task_ranks_its_laws_on_its_own_metric_and_scores_the_genera
     assert other["ratio_to_best_analytic"] == pytest.approx(0.5 / 0.014)
     assert "sync_ratio_to_best_analytic" in other and "generalisation_ratio_to_best_analytic" in other
     assert "formation_cost" in lb.markdown_table(rows)
+
+
+def test_every_grid_and_learner_file_loads_and_bad_files_are_refused(tmp_path):
+    """The grids and learners are data (training/conf): each loads and validates; a file with an unknown key, an
+    invalid cell or an include cycle is refused with its path and the problem."""
+    from training.leaderboard_grids import CONF, GRIDS, LEARNERS, load_grid, load_learner
+
+    assert {p.stem for p in (CONF / "grids").glob("*.toml")} == set(GRIDS) >= {"smoke", "measured", "formation"}
+    for name, build in GRIDS.items():
+        cells = build()
+        assert cells and all(c.learner in LEARNERS for c in cells), name
+    full = GRIDS["full"]()
+    assert GRIDS["acceptance"]() == full[: len(GRIDS["acceptance"]())]  # included first
+    assert len({(c.task, c.learner) for c in full}) == len(full)
+    bad = {
+        "typo.toml": ('description = "x"\n[[cell]]\ntask = "paper-vel-50ms-v0"\nlearner = "ippo"\nseeds = [0]\n'
+                      'robot_steps = 10\ntime_budget = 5\n', "unknown key(s) ['time_budget'] in cell 0"),
+        "badcell.toml": ('description = "x"\n[[cell]]\ntask = "paper-vel-50ms-v0"\nlearner = "nosuch"\nseeds = [0]\n'
+                         'robot_steps = 10\n', "cell 0 is invalid: unknown learner 'nosuch'"),
+        "a.toml": ('description = "x"\ninclude = ["b"]\n', "include cycle a -> b -> a"),
+        "b.toml": ('description = "x"\ninclude = ["a"]\n', "include cycle"),
+        "broken.toml": ("description = \n", "cannot read it as TOML"),
+    }  # fmt: skip
+    for name, (text, _) in bad.items():
+        (tmp_path / name).write_text(text)
+    for name, (_, match) in bad.items():
+        with pytest.raises(ValueError, match=re.escape(match)):
+            load_grid(tmp_path / name)
+    (tmp_path / "l.toml").write_text('description = "x"\n[settings]\nalgo = "ppo"\nlearning_rat = 0.1\n')
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['learning_rat'\] in \[settings\]"):
+        load_learner(tmp_path / "l.toml")
