@@ -99,7 +99,10 @@ def batched_infos(
     """
     if events is None:
         events = robot_param_arrays(engine)[2]
-    code = active_events(events[:, 0], res.time, engine.config.control_dt, engine.n_robots)
+    if engine.config.events.enabled:
+        code = active_events(events[:, 0], res.time, engine.config.control_dt, engine.n_robots)
+    else:  # no events: nothing to look up at every step
+        code = np.zeros(res.reward.shape, dtype=np.int64)
     return {
         "pose": state[..., : THETA + 1],
         "velocity": state[..., V : V + 2],
