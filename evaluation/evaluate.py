@@ -4,7 +4,8 @@
 ``disturbed`` scenarios; console script ``sync-formation-evaluate``) writes into ``--out``:
 
 * ``episodes.csv``, ``episodes.json`` — one row per (policy, scenario, torque limit, seed) with every
-  metric of :mod:`evaluation.metrics`;
+  metric of :mod:`evaluation.metrics`, and on a scenario with events the episode's ``drawn_events``
+  (:func:`~sync_formation_env.events.describe_events`; in the CSV as JSON);
 * ``summary.json`` — a list with one object per (policy, scenario, torque limit): ``policy``,
   ``scenario``, ``torque_limit``, ``seeds`` and the mean over seeds of every metric (plus ``<metric>_ci95``);
   for the synchronous controller and its ablations also ``controller``: its settings
@@ -40,6 +41,7 @@ import numpy as np
 from baselines import POLICY_NAMES
 from baselines.synchronous import SynchronousController
 from sync_formation_env._cli import DefaultsHelpFormatter, prog_name
+from sync_formation_env.events import describe_events
 from sync_formation_env.scenarios import make_config, scenario_names
 
 from .metrics import METRIC_NAMES, episode_metrics, summarise
@@ -235,8 +237,9 @@ def evaluate(
         trace = run_episodes(cfg, policy, seeds, max_steps=max_steps)
         eps = episode_metrics(trace, startup_time=startup_time)
         tag = {"policy": pname, "scenario": sc, "torque_limit": cfg.torque_limit}
-        for seed, ep in zip(seeds, eps, strict=True):
-            rows.append({**tag, "seed": seed, **ep})
+        for j, (seed, ep) in enumerate(zip(seeds, eps, strict=True)):
+            drawn = describe_events(trace.events[j]) if trace.events is not None else []
+            rows.append({**tag, "seed": seed, **ep, **({"drawn_events": drawn} if drawn else {})})
         stats = summarise(eps)
         distinct = len({np.round(trace.position[:, j], 12).tobytes() for j in range(len(seeds))})
         summary.append(
@@ -280,9 +283,9 @@ def _json_safe(x: Any) -> Any:
 
 def _write(out: Path, rows: list[dict[str, Any]], summary: list[dict[str, Any]]) -> None:
     with open(out / "episodes.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
         w.writeheader()
-        w.writerows(rows)
+        w.writerows({k: json.dumps(v) if isinstance(v, list) else v for k, v in r.items()} for r in rows)
     safe_rows = [{k: _json_safe(v) for k, v in r.items()} for r in rows]
     (out / "episodes.json").write_text(json.dumps(safe_rows, indent=1))
     safe_summary = [{k: _json_safe(v) for k, v in r.items()} for r in summary]

@@ -34,6 +34,7 @@ import numpy as np
 
 from baselines import CASCADE_POLICY_NAMES, POLICY_NAMES, VELOCITY_POLICY_NAMES
 from sync_formation_env._cli import DefaultsHelpFormatter
+from sync_formation_env.events import describe_events
 from sync_formation_env.tasks import Task, make_task, task_ids
 
 from .metrics import DEFAULT_SYNC_WEIGHT, episode_metrics, summarise
@@ -107,14 +108,19 @@ def evaluate_on_task(
 
     :param split: ``"validation"``, ``"test"`` or, on a procedural task, ``"train_formations"``.
     :param max_episodes: use only the first ``K`` episodes of the split (smoke runs).
-    :returns: ``{"task", "policy", "split", "control_dt", "interface", "seeds", "episodes": [metrics per
-        episode], "summary": {metric: {"mean", "ci95", "n"}}}``.
+    :returns: ``{"task", "policy", "split", "metric", "control_dt", "interface", "seeds", "episodes": [metrics per
+        episode], "drawn_events": [the drawn events of each episode] (tasks with events), "summary": {metric: {"mean",
+        "ci95", "n"}}}``.
     """
     t, pairs = task_episodes(task, policy, split, max_episodes)
     w = t.metric.sync_weight if t.metric.name == "formation_cost" else DEFAULT_SYNC_WEIGHT
     eps: list[dict[str, float]] = []
+    events: list[list[dict[str, Any]]] = []
     for cfg, seeds in episode_batches(pairs):
-        eps += episode_metrics(run_episodes(cfg, load_policy(policy, cfg), seeds), sync_weight=w)
+        trace = run_episodes(cfg, load_policy(policy, cfg), seeds)
+        eps += episode_metrics(trace, sync_weight=w)
+        if trace.events is not None:
+            events += [describe_events(trace.events[j]) for j in range(len(seeds))]
     cfg = pairs[0][0]
     return {
         "task": t.id,
@@ -125,6 +131,7 @@ def evaluate_on_task(
         "interface": cfg.action_interface,
         "seeds": [s for _, s in pairs],
         "episodes": eps,
+        **({"drawn_events": events} if any(events) else {}),
         "summary": summarise(eps),
     }
 

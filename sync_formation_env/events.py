@@ -46,7 +46,7 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
 __all__ = [
     "EVENT_KINDS", "EVENT_CODES", "EVENT_COLUMNS", "MAX_EVENTS", "EventFamily", "EventSpec", "EventOption",
-    "active_events", "events_of",
+    "active_events", "describe_events", "events_of",
 ]  # fmt: skip
 
 #: the event kinds, in the order of their codes (1, 2, 3, 4; 0 is "no event")
@@ -295,6 +295,25 @@ def active_events(table: np.ndarray, time: np.ndarray, control_dt: float, n_robo
     for j in range(table.shape[1]):
         sel = np.flatnonzero(on[:, j])
         out[sel, table[sel, j, 1].astype(np.int64)] = kind[sel, j]
+    return out
+
+
+def describe_events(table: np.ndarray) -> list[dict[str, float | int | str]]:
+    """The drawn events of one episode (``(MAX_EVENTS, 6)``) as JSON-ready dicts, the unused rows left out:
+    ``kind`` (its name), ``robot``, ``start`` and ``end`` [s], ``magnitude``, and ``wheel`` (a fault) or ``angle``
+    [rad] (a kick)."""
+    out: list[dict[str, float | int | str]] = []
+    for code, robot, start, end, magnitude, detail in np.asarray(table, dtype=float):
+        if code == 0:
+            continue
+        kind = EVENT_KINDS[int(code) - 1]
+        row: dict[str, float | int | str] = {"kind": kind, "robot": int(robot), "start": float(start),
+                                             "end": float(end), "magnitude": float(magnitude)}  # fmt: skip
+        if kind == "wheel_fault":
+            row["wheel"] = int(detail)
+        elif kind == "kick":
+            row["angle"] = float(detail)
+        out.append(row)
     return out
 
 

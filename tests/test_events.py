@@ -207,3 +207,26 @@ def test_the_coupled_law_makes_the_neighbours_react_and_its_ablation_does_not():
         moved[name] = float(np.abs(with_ev.position[:, 0, others] - without.position[:, 0, others]).max())
     assert moved["uncoupled-cascade-swept"] == 0.0
     assert moved["synchronous-cascade-swept"] > 1e-3
+
+
+def test_the_drawn_events_are_in_the_episode_records(tmp_path):
+    """evaluation.task_eval's results and evaluation.evaluate's episodes carry each episode's drawn events."""
+    import json
+
+    from evaluation.evaluate import main
+    from evaluation.task_eval import evaluate_on_task
+
+    r = evaluate_on_task("formation-vel-50ms-v0", "uncoupled-cascade-swept", "validation", max_episodes=2)
+    task = make_task("formation-vel-50ms-v0")
+    cfg, seeds = task.episodes("validation")[0][0], [s for _, s in task.episodes("validation")[:2]]
+    table = _table(cfg, seeds)
+    for k in range(2):
+        drawn = r["drawn_events"][k]
+        assert len(drawn) == int((table[k, :, 0] != 0).sum()) and drawn[0]["start"] == table[k, 0, 2]
+        assert drawn[0]["kind"] in EVENT_CODES and drawn[0]["robot"] == int(table[k, 0, 1])
+    out = tmp_path / "m"
+    assert main(["--scenario", "paper", "disturbed", "--policy", "zero", "--seeds", "2", "--steps", "5",
+                 "--no-figures", "--no-progress", "--out", str(out)]) == 0  # fmt: skip
+    rows = json.loads((out / "episodes.json").read_text())
+    assert all("drawn_events" not in r for r in rows if r["scenario"] == "paper")
+    assert all(r["drawn_events"][0]["kind"] in EVENT_CODES and r["events"] >= 1 for r in rows if r["scenario"] == "disturbed")
