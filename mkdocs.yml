@@ -16,6 +16,7 @@ nav:
   - Performance: performance.md
   - Reinforcement learning: rl.md
   - Leaderboard: leaderboard.md
+  - Learners and grids: learners.md
   - Formation under disturbance: formation.md
   - Submit your own policy: submit.md
   - MAPPO: mappo.md

@@ -401,3 +401,14 @@ def test_every_grid_and_learner_file_loads_and_bad_files_are_refused(tmp_path):
     (tmp_path / "l.toml").write_text('description = "x"\n[settings]\nalgo = "ppo"\nlearning_rat = 0.1\n')
     with pytest.raises(ValueError, match=r"unknown key\(s\) \['learning_rat'\] in \[settings\]"):
         load_learner(tmp_path / "l.toml")
+
+
+def test_the_learners_page_shows_the_current_learner_and_grid_tables():
+    from pathlib import Path
+
+    from training.leaderboard_grids import grid_table, learner_table
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "learners.md").read_text()
+    for name, table in (("learner", learner_table()), ("grid", grid_table())):
+        shown = text.split(f"<!-- {name}-table:start -->\n", 1)[1].split(f"\n<!-- {name}-table:end -->", 1)[0]
+        assert shown == table, f"docs/learners.md's {name} table is stale"

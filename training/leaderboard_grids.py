@@ -19,7 +19,7 @@ from baselines import POLICY_NAMES, VELOCITY_POLICY_NAMES
 from sync_formation_env.tasks import make_task, task_ids
 
 __all__ = ["Learner", "LEARNERS", "Cell", "GRIDS", "CONF", "load_learner", "load_learners", "load_grid",
-           "grid_description"]
+           "grid_description", "learner_table", "grid_table"]
 
 
 @dataclass(frozen=True)
@@ -215,6 +215,35 @@ def load_grid(path: str | Path, _seen: tuple[str, ...] = ()) -> list[Cell]:
                     cells.append(Cell(tid, name, tuple(rule["seeds"]), int(rule["robot_steps"]),
                                       float(rule.get("time_budget_s", math.inf))))  # fmt: skip
     return cells
+
+
+def _cell(text: str) -> str:
+    """``text`` safe inside a Markdown table cell."""
+    return text.replace("|", "\\|")
+
+
+def learner_table() -> str:
+    """The Markdown table of the learners (docs/learners.md shows it; a test keeps them equal)."""
+    rows = ["| learner | what it is | interfaces | algorithm, settings |", "|---|---|---|---|"]
+    for name, lr in LEARNERS.items():
+        s = lr.settings
+        keys = ("num_envs", "n_steps", "n_epochs", "batch_size", "learning_rate", "net_arch")
+        shown = ", ".join(f"{k} {s[k]}" for k in keys if k in s)
+        extra = [k for k in ("mirror_symmetry", "potential_shaping", "residual_hold", "alpha", "stagger_starts",
+                             "learning_rate_schedule", "bound_loss_coef") if k in s]  # fmt: skip
+        shown += "".join(f", {k} {s[k]}" for k in extra)
+        mark = " (superseded)" if lr.superseded else ""
+        rows.append(f"| `{name}`{mark} | {_cell(lr.description)} | {', '.join(lr.interfaces)} | "
+                    f"{s.get('algo', '?')} {s.get('mode', '')}: {shown} |")  # fmt: skip
+    return "\n".join(rows)
+
+
+def grid_table() -> str:
+    """The Markdown table of the grids (docs/learners.md): cells, seeds, budget."""
+    rows = ["| grid | cells | what it is |", "|---|---|---|"]
+    for name, build in GRIDS.items():
+        rows.append(f"| `{name}` | {len(build())} | {_cell(grid_description(name))} |")
+    return "\n".join(rows)
 
 
 def grid_description(name: str) -> str:
