@@ -412,3 +412,13 @@ def test_the_learners_page_shows_the_current_learner_and_grid_tables():
     for name, table in (("learner", learner_table()), ("grid", grid_table())):
         shown = text.split(f"<!-- {name}-table:start -->\n", 1)[1].split(f"\n<!-- {name}-table:end -->", 1)[0]
         assert shown == table, f"docs/learners.md's {name} table is stale"
+
+
+def test_the_readme_headline_table_is_the_one_the_shipped_results_give():
+    from pathlib import Path
+
+    from training.headline import headline_table
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    shown = text.split("<!-- headline:start -->\n", 1)[1].split("\n<!-- headline:end -->", 1)[0]
+    assert shown == headline_table(), "the README's headline table is stale: python -m training.headline"

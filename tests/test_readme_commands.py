@@ -210,7 +210,7 @@ def _expected_files(argv: list[str], cwd: Path) -> list[Path]:
     if mod == "benchmarks.bench":
         return [cwd / _flag(args, "--json", "bench_results.json")[0]]
     if mod == "evaluation.task_eval":
-        return [cwd / f for flag in ("--json", "--row") for f in _flag(args, flag)]
+        return [cwd / f for flag in ("--json", "--row") for f in (_flag(args, flag) or [])]
     out = _flag(args, "--out")
     return [cwd / out[0]] if out else []
 
