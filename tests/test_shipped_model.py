@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from baselines import load_policy  # noqa: E402
+from evaluation import load_policy  # noqa: E402
 from evaluation.metrics import episode_metrics  # noqa: E402
 from training.model_policy import ModelPolicy  # noqa: E402
 from evaluation.rollout import run_episodes  # noqa: E402

@@ -5,7 +5,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from baselines import load_policy  # noqa: E402
+from evaluation import load_policy  # noqa: E402
 from sync_formation_env.tasks import make_task  # noqa: E402
 from training.config import TrainConfig  # noqa: E402
 from training.train import train  # noqa: E402
