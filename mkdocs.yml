@@ -18,6 +18,7 @@ nav:
   - Leaderboard: leaderboard.md
   - Learners and grids: learners.md
   - Formation under disturbance: formation.md
+  - "Study: the oracle": oracle.md
   - Submit your own policy: submit.md
   - MAPPO: mappo.md
   - Command-line scripts: cli.md
@@ -30,6 +31,9 @@ nav:
       - "Shaping grid table (potential-based shaping)": results/shaping/leaderboard.md
       - "Procedural grid table (MAPPO on drawn formations)": results/procedural/leaderboard.md
       - "Robust grid table (MAPPO on mismatch, noisy, slippery)": results/robust/leaderboard.md
+      - "Formation grid table": results/formation/leaderboard/leaderboard.md
+      - "Formation sweep (velocity task)": results/formation/sweep_vel/summary.md
+      - "Formation sweep (torque task)": results/formation/sweep_torque/summary.md
       - "Residual experiment (a)": results/residual_experiment.md
       - "Residual experiment (b), held 10 steps": results/residual_experiment_hold10.md
       - "Residual experiment (c), held 10 steps, 20 M": results/residual_experiment_hold10_20M.md

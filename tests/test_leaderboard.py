@@ -422,3 +422,15 @@ def test_the_readme_headline_table_is_the_one_the_shipped_results_give():
     text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     shown = text.split("<!-- headline:start -->\n", 1)[1].split("\n<!-- headline:end -->", 1)[0]
     assert shown == headline_table(), "the README's headline table is stale: python -m training.headline"
+
+
+def test_the_leaderboard_page_opens_with_the_current_table():
+    from pathlib import Path
+
+    from training.headline import current_table
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "leaderboard.md").read_text()
+    head, rest = text.split("<!-- current-table:start -->\n", 1)
+    assert head.count("\n") < 12  # the table comes first, after a short paragraph
+    shown = rest.split("\n<!-- current-table:end -->", 1)[0]
+    assert shown == current_table(), "docs/leaderboard.md's table is stale: python -m training.headline --all"

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RESULTS", "HEADLINE_TASKS", "load_rows", "headline_table", "main"]
+__all__ = ["RESULTS", "HEADLINE_TASKS", "load_rows", "headline_table", "current_table", "main"]
 
 #: the results folder of a checkout
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
@@ -73,6 +73,36 @@ def headline_table(results: Path = RESULTS) -> str:
     return "\n".join(lines)
 
 
+def current_table(results: Path = RESULTS) -> str:
+    """Every row of the shipped leaderboard files, one per task × policy (docs/leaderboard.md opens with it): the
+    row with the most training seeds where several files hold one, the task's best law first."""
+    keep: dict[tuple[str, str], tuple[str, dict[str, Any]]] = {}
+    for f, r in load_rows(results):
+        key = (r["task"], r["policy"])
+        if r["learner"] == "analytic" and r["policy"] != r.get("best_analytic"):
+            continue
+        if key not in keep or r["n_seeds"] > keep[key][1]["n_seeds"]:
+            keep[key] = (f, r)
+    lines = ["| task | policy | seeds | robot-steps | RMS e [m] | RMS ε [m] | ranked on | × best | ε × best | file |",
+             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    tasks = list(dict.fromkeys(k[0] for k in keep))
+    for task in tasks:
+        rows = sorted((v for k, v in keep.items() if k[0] == task),
+                      key=lambda fr: (fr[1]["learner"] != "analytic", fr[1]["ratio_to_best_analytic"]))  # fmt: skip
+        for f, r in rows:
+            law = next(x for g, x in load_rows(results) if g == f and x["task"] == task and x["policy"] == r["best_analytic"])
+            metric = r.get("ranking_metric", "rms_position_error")
+            name = f"{r['policy']} (best law)" if r["learner"] == "analytic" else r["policy"]
+            steps = "–" if r["learner"] == "analytic" else f"{r.get('train_robot_steps', r['robot_steps']) / 1e6:.1f} M"
+            lines.append(
+                f"| `{task}` | {name} | {r['n_seeds']} | {steps} | {r['rms_position_error']:.4f} | "
+                f"{r['rms_sync_error']:.4f} | {'J' if metric == 'formation_cost' else 'RMS e'} | "
+                f"{r['ratio_to_best_analytic']:.2f} | {r['rms_sync_error'] / law['rms_sync_error']:.2f} | "
+                f"[{f}](results/{f.replace('.json', '.md')}) |"
+            )
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
@@ -80,8 +110,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m training.headline", description=__doc__.split("\n\n")[0],
                                 formatter_class=DefaultsHelpFormatter)  # fmt: skip
-    p.parse_args(argv)
-    print(headline_table())
+    p.add_argument("--all", action="store_true", help="every row (docs/leaderboard.md's table), not the headline")
+    args = p.parse_args(argv)
+    print(current_table() if args.all else headline_table())
     return 0
 
 
