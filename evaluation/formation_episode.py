@@ -68,7 +68,7 @@ def plot_formation_episode(traces: dict[str, Trace], path: str | Path, title: st
     for k, (name, tr) in enumerate(traces.items()):
         v = tr.valid[:, 0]
         eps = np.linalg.norm(tr.sync_error[v, 0], axis=-1).max(axis=1)
-        ax1.plot(tr.time[v], eps, ls=styles[k % len(styles)], lw=1.2, label=name if len(name) < 40 else Path(name).parent.name)
+        ax1.plot(tr.time[v], eps, ls=styles[k % len(styles)], lw=1.2, label=name if not Path(name).suffix else "/".join(Path(name).parts[-3:-1]))
     mark_events(ax1, first, 0, label=True)
     ax1.set_yscale("log")
     ax1.set_xlabel("t [s]")

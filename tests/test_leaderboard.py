@@ -434,3 +434,16 @@ def test_the_leaderboard_page_opens_with_the_current_table():
     assert head.count("\n") < 12  # the table comes first, after a short paragraph
     shown = rest.split("\n<!-- current-table:end -->", 1)[0]
     assert shown == current_table(), "docs/leaderboard.md's table is stale: python -m training.headline --all"
+
+
+@pytest.mark.parametrize(("page", "marker", "flag"), [("docs/formation.md", "formation-table", "--formation"),
+                                                       ("models/README.md", "models-table", "--models")])  # fmt: skip
+def test_generated_tables_in_the_pages_are_current(page, marker, flag):
+    from pathlib import Path
+
+    from training import headline
+
+    fn = {"--formation": headline.formation_table, "--models": headline.models_table}[flag]
+    text = (Path(__file__).resolve().parents[1] / page).read_text()
+    shown = text.split(f"<!-- {marker}:start -->\n", 1)[1].split(f"\n<!-- {marker}:end -->", 1)[0]
+    assert shown == fn(), f"{page}'s table is stale: python -m training.headline {flag}"

@@ -65,6 +65,8 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
         "residual_annealed_over_tuned_mismatch_5ms",
         "residual_annealed_over_tuned_slippery_5ms",
         "residual_annealed_over_cascade_noisy_5ms",
+        *(f"ippo_mirror_shaped_formation_vel/s{k}" for k in range(3)),
+        *(f"residual_annealed_formation_torque/s{k}" for k in range(3)),
     ],
 )
 def test_a_shipped_leaderboard_model_reproduces_its_recorded_validation_error(name):
@@ -77,10 +79,12 @@ def test_a_shipped_leaderboard_model_reproduces_its_recorded_validation_error(na
 
     d = Path(__file__).resolve().parent.parent / "models" / name
     rec = json.loads((d / "summary.json").read_text())
-    kept = dict(map(tuple, rec["validation_rms_position_error_by_checkpoint"]))[rec["kept_checkpoint_robot_steps"]]
+    metric = rec.get("ranking_metric", "rms_position_error")  # the formation models were chosen on J
+    by_checkpoint = rec.get("validation_by_checkpoint", rec.get("validation_rms_position_error_by_checkpoint"))
+    kept = dict(map(tuple, by_checkpoint))[rec["kept_checkpoint_robot_steps"]]
     model = d / "model.zip" if (d / "model.zip").is_file() else d / "policy.mappo"  # SB3 or TorchRL MAPPO
     if model.suffix == ".mappo":
         pytest.importorskip("torchrl")
     got = evaluate_on_task(rec["task"], str(model), "validation")
-    assert got["summary"]["rms_position_error"]["mean"] == pytest.approx(kept, rel=1e-3)
+    assert got["summary"][metric]["mean"] == pytest.approx(kept, rel=1e-3)
     assert got["summary"]["terminated"]["mean"] == 0.0

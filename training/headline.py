@@ -3,7 +3,8 @@
     python -m training.headline          # prints the table the README shows (a test keeps them equal)
 
 One row per task: the task's best analytic law (chosen on validation) and the best learner row of the
-leaderboard files for that task, the ratio on the task's ranking metric, the RMS ε and RMS e ratios beside it,
+leaderboard files for that task, the ratio on the task's ranking metric, the RMS ε and RMS e ratios beside it
+(from the first event on where the task ranks on the formation cost, over the episode elsewhere),
 and how many learner variants have been scored on that task's test split across all the files (a best-of-nine
 row is not a fresh result).
 """
@@ -16,10 +17,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RESULTS", "HEADLINE_TASKS", "load_rows", "headline_table", "current_table", "main"]
+__all__ = ["RESULTS", "MODELS", "HEADLINE_TASKS", "load_rows", "headline_table", "current_table", "models_table",
+           "formation_table", "main"]
 
 #: the results folder of a checkout
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
+#: the shipped models of a checkout
+MODELS = Path(__file__).resolve().parents[1] / "models"
 #: task -> the results page that explains its rows (relative to the README)
 HEADLINE_TASKS: dict[str, str] = {
     "paper-vel-50ms-v0": "docs/leaderboard.md",
@@ -42,6 +46,11 @@ def load_rows(results: Path = RESULTS) -> list[tuple[str, dict[str, Any]]]:
         for row in json.loads(f.read_text()):
             out.append((f.relative_to(results).as_posix(), row))
     return out
+
+
+def _key(name: str, metric: str) -> str:
+    """The RMS error a task's ratios use: from the first event on where the task ranks on the formation cost."""
+    return f"{name}_after_event" if metric == "formation_cost" else name
 
 
 def _ratio(row: dict[str, Any], best: dict[str, Any], key: str) -> float:
@@ -67,8 +76,8 @@ def headline_table(results: Path = RESULTS) -> str:
         lines.append(
             f"| `{task}` | {shown} | `{law['policy']}` {law[metric]:.4f} m | [{best_row['policy']}]({page}) "
             f"({best_row['n_seeds']}, {steps}) | **{best_row['ratio_to_best_analytic']:.2f}** | "
-            f"{_ratio(best_row, law, 'rms_sync_error'):.2f} | {_ratio(best_row, law, 'rms_position_error'):.2f} | "
-            f"{variants} |"
+            f"{_ratio(best_row, law, _key('rms_sync_error', metric)):.2f} | "
+            f"{_ratio(best_row, law, _key('rms_position_error', metric)):.2f} | {variants} |"
         )
     return "\n".join(lines)
 
@@ -83,7 +92,7 @@ def current_table(results: Path = RESULTS) -> str:
             continue
         if key not in keep or r["n_seeds"] > keep[key][1]["n_seeds"]:
             keep[key] = (f, r)
-    lines = ["| task | policy | seeds | robot-steps | RMS e [m] | RMS ε [m] | ranked on | × best | ε × best | file |",
+    lines = ["| task | policy | seeds | robot-steps | RMS e [m] | RMS ε [m] | ranked on | × best | ε × best | file |",  # noqa: E501
              "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     tasks = list(dict.fromkeys(k[0] for k in keep))
     for task in tasks:
@@ -97,10 +106,62 @@ def current_table(results: Path = RESULTS) -> str:
             lines.append(
                 f"| `{task}` | {name} | {r['n_seeds']} | {steps} | {r['rms_position_error']:.4f} | "
                 f"{r['rms_sync_error']:.4f} | {'J' if metric == 'formation_cost' else 'RMS e'} | "
-                f"{r['ratio_to_best_analytic']:.2f} | {r['rms_sync_error'] / law['rms_sync_error']:.2f} | "
+                f"{r['ratio_to_best_analytic']:.2f} | {_ratio(r, law, _key('rms_sync_error', metric)):.2f} | "
                 f"[{f}](results/{f.replace('.json', '.md')}) |"
             )
     return "\n".join(lines)
+
+
+def formation_table(results: Path = RESULTS) -> str:
+    """The formation tasks' rows with their event metrics (docs/formation.md opens with it)."""
+    f = results / "formation" / "leaderboard" / "leaderboard.json"
+    if not f.is_file():
+        return ""
+    lines = ["| task | policy | seeds | robot-steps | J [m] | × best | RMS ε after event [m] | ε × best | "
+             "RMS e after event [m] | e × best | peak ε per event [m] | recovery [s] | closest approach [m] | "
+             "generalisation: J × best |", "|" + "---|" * 14]  # fmt: skip
+    rows = json.loads(f.read_text())
+    for r in rows:
+        if r["policy"] in ("zero",):
+            continue
+        best = next(x for x in rows if x["task"] == r["task"] and x["policy"] == r["best_analytic"])
+        name = f"{r['policy']} (best law)" if r["policy"] == r["best_analytic"] else r["policy"]
+        steps = "–" if r["learner"] == "analytic" else f"{r.get('train_robot_steps', r['robot_steps']) / 1e6:.1f} M"
+        gen = r.get("generalisation_ratio_to_best_analytic")
+        rec = r.get("recovery_time")
+        lines.append(
+            f"| `{r['task']}` | {name} | {r['n_seeds']} | {steps} | {r['formation_cost']:.4f} | "
+            f"**{r['ratio_to_best_analytic']:.2f}** | {r['rms_sync_error_after_event']:.4f} | "
+            f"{r['rms_sync_error_after_event'] / best['rms_sync_error_after_event']:.2f} | "
+            f"{r['rms_position_error_after_event']:.4f} | "
+            f"{r['rms_position_error_after_event'] / best['rms_position_error_after_event']:.2f} | "
+            f"{r['peak_sync_error_after_event']:.3f} | {'–' if rec is None or rec != rec else f'{rec:.2f}'} | "
+            f"{r['closest_approach']:.2f} | {'–' if gen is None else f'{gen:.2f}'} |"
+        )
+    return "\n".join(lines)
+
+
+def models_table(models: Path = MODELS) -> str:
+    """The table of models/README.md: every shipped model folder (one with a ``summary.json``), what it is and
+    the score its test reproduces (``tests/test_task_models.py``)."""
+    lines = ["| model | task | learner | training seed | robot-steps (kept) | validation score (reproduced) | "
+             "test score |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for f in sorted(models.rglob("summary.json")):
+        rec = json.loads(f.read_text())
+        if "task" not in rec or "learner" not in rec:
+            continue
+        metric = rec.get("ranking_metric", "rms_position_error")
+        by = dict(map(tuple, rec.get("validation_by_checkpoint", rec.get("validation_rms_position_error_by_checkpoint", []))))
+        kept = rec.get("kept_checkpoint_robot_steps")
+        val = f"{'J' if metric == 'formation_cost' else 'RMS e'} {by[kept]:.4f} m" if kept in by else "–"
+        test = rec.get("test", {})
+        shown = (f"J {test['formation_cost']:.4f} m, RMS ε {test['rms_sync_error']:.4f} m" if "formation_cost" in test
+                 else "–")  # fmt: skip
+        folder = f.parent.relative_to(models).as_posix()
+        base = f" over `{rec['base_policy']}`" if rec.get("base_policy") else ""
+        lines.append(f"| `{folder}` | `{rec['task']}` | {rec['learner']}{base} | {rec.get('training_seed', 0)} | "
+                     f"{kept / 1e6:.1f} M | {val} | {shown} |" if kept else "")  # fmt: skip
+    return "\n".join(x for x in lines if x)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -111,8 +172,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m training.headline", description=__doc__.split("\n\n")[0],
                                 formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--all", action="store_true", help="every row (docs/leaderboard.md's table), not the headline")
+    p.add_argument("--models", action="store_true", help="the shipped models' table (models/README.md)")
+    p.add_argument("--formation", action="store_true", help="the formation tasks' table (docs/formation.md)")
     args = p.parse_args(argv)
-    print(current_table() if args.all else headline_table())
+    if args.formation:
+        print(formation_table())
+        return 0
+    print(models_table() if args.models else current_table() if args.all else headline_table())
     return 0
 
 
