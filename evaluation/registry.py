@@ -31,9 +31,9 @@ from __future__ import annotations
 
 import difflib
 import importlib
-import re
 import importlib.util
 import os
+import re
 import zipfile
 from collections.abc import Callable
 from importlib import metadata

@@ -39,8 +39,8 @@ from sync_formation_env.tasks import Task, make_task, task_ids
 
 from .metrics import DEFAULT_SYNC_WEIGHT, episode_metrics, summarise
 from .registry import check_policy_spec, load_policy
-from .rows import add_ratios, result_row
 from .rollout import run_episodes
+from .rows import add_ratios, result_row
 
 __all__ = [
     "SPLITS", "add_episode_arguments", "episode_batches", "evaluate_on_task", "runs_on_reference", "split_seeds",

@@ -60,7 +60,6 @@ def require_extra(extra: str, modules: tuple[str, ...], what: str) -> None:
     :param modules: top-level module names.
     :param what: the command, for the message.
     """
-    import importlib.util
 
     missing = [m for m in modules if not _importable(m)]
     if missing:

@@ -13,8 +13,8 @@ from ._deprecation import warn_deprecated
 from ._validate import check_finite, check_int_at_least, check_nonneg, check_positive, check_positive_or_inf
 from .actuators import ActuatorSpec
 from .disturbances import Disturbance, DisturbanceSpec
-from .events import EventSpec
 from .dynamics import INTEGRATORS
+from .events import EventSpec
 from .formation import FormationSpec
 from .options import option_specs
 from .params import RobotParams

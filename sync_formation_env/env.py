@@ -59,7 +59,6 @@ step: the table is :data:`sync_formation_env.info.INFO_KEYS` (and the Info table
 from __future__ import annotations
 
 import dataclasses
-
 import os
 import sys
 from typing import Any

@@ -9,9 +9,9 @@ pytest.importorskip("stable_baselines3")
 
 from evaluation import load_policy  # noqa: E402
 from evaluation.metrics import episode_metrics  # noqa: E402
-from training.model_policy import ModelPolicy  # noqa: E402
 from evaluation.rollout import run_episodes  # noqa: E402
 from sync_formation_env import make_config  # noqa: E402
+from training.model_policy import ModelPolicy  # noqa: E402
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "ppo_residual_mismatch" / "model.zip"
 
