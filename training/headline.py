@@ -53,6 +53,13 @@ def _key(name: str, metric: str) -> str:
     return f"{name}_after_event" if metric == "formation_cost" else name
 
 
+def _steps(row: dict[str, Any]) -> str:
+    """A row's training robot-steps, in millions ('–' for a law)."""
+    if row["learner"] == "analytic":
+        return "–"
+    return f"{row.get('train_robot_steps', row['robot_steps']) / 1e6:.1f} M"
+
+
 def _ratio(row: dict[str, Any], best: dict[str, Any], key: str) -> float:
     return row[key] / best[key]
 
@@ -72,7 +79,7 @@ def headline_table(results: Path = RESULTS) -> str:
         metric = best_row.get("ranking_metric", "rms_position_error")
         shown = "J" if metric == "formation_cost" else "RMS e"
         variants = len({r["policy"] for _, r in learned})
-        steps = f"{best_row.get('train_robot_steps', best_row['robot_steps']) / 1e6:.1f} M"
+        steps = _steps(best_row)
         lines.append(
             f"| `{task}` | {shown} | `{law['policy']}` {law[metric]:.4f} m | [{best_row['policy']}]({page}) "
             f"({best_row['n_seeds']}, {steps}) | **{best_row['ratio_to_best_analytic']:.2f}** | "
@@ -102,9 +109,8 @@ def current_table(results: Path = RESULTS) -> str:
             law = next(x for g, x in load_rows(results) if g == f and x["task"] == task and x["policy"] == r["best_analytic"])
             metric = r.get("ranking_metric", "rms_position_error")
             name = f"{r['policy']} (best law)" if r["learner"] == "analytic" else r["policy"]
-            steps = "–" if r["learner"] == "analytic" else f"{r.get('train_robot_steps', r['robot_steps']) / 1e6:.1f} M"
             lines.append(
-                f"| `{task}` | {name} | {r['n_seeds']} | {steps} | {r['rms_position_error']:.4f} | "
+                f"| `{task}` | {name} | {r['n_seeds']} | {_steps(r)} | {r['rms_position_error']:.4f} | "
                 f"{r['rms_sync_error']:.4f} | {'J' if metric == 'formation_cost' else 'RMS e'} | "
                 f"{r['ratio_to_best_analytic']:.2f} | {_ratio(r, law, _key('rms_sync_error', metric)):.2f} | "
                 f"[{f}](results/{f.replace('.json', '.md')}) |"
@@ -126,7 +132,7 @@ def formation_table(results: Path = RESULTS) -> str:
             continue
         best = next(x for x in rows if x["task"] == r["task"] and x["policy"] == r["best_analytic"])
         name = f"{r['policy']} (best law)" if r["policy"] == r["best_analytic"] else r["policy"]
-        steps = "–" if r["learner"] == "analytic" else f"{r.get('train_robot_steps', r['robot_steps']) / 1e6:.1f} M"
+        steps = _steps(r)
         gen = r.get("generalisation_ratio_to_best_analytic")
         rec = r.get("recovery_time")
         lines.append(
