@@ -108,8 +108,8 @@ class EventSpec:
     :param families: the kinds of event that can be drawn (empty: off).
     :param count: ``(low, high)``: each episode draws between ``low`` and ``high`` events, ``1 <= low <= high <=``
         :data:`MAX_EVENTS`.
-    :param window: ``(low, high)`` [s]: the interval the start times are drawn from (``0 <= low <= high``;
-        within the horizon, checked against the config).
+    :param window: ``(low, high)`` [s]: the interval the start times are drawn from (``0 <= low <= high``; an
+        event that would start after the episode's horizon never acts).
     :param lever: how far ahead of the axle a kick strikes [m] (>= 0): the lateral blow's yaw arm.
     """
 
@@ -148,17 +148,13 @@ class EventSpec:
         return tuple(dict.fromkeys(f.kind for f in self.families))
 
     def check_config(self, config: EnvConfig) -> None:
-        """The window must end before the horizon; a wheel fault needs a finite ``torque_limit``.
+        """A wheel fault needs a finite ``torque_limit``. (An event drawn to start after the horizon never acts: a
+        shortened episode of a scenario with events is valid.)
 
         :param config: the environment settings.
         """
         if not self.enabled:
             return
-        if self.window[1] >= config.horizon:
-            raise ValueError(
-                f"events.window ends at {self.window[1]:g} s, not before the horizon {config.horizon:g} s: "
-                "an event must start inside the episode"
-            )
         if "wheel_fault" in self.kinds and not math.isfinite(config.torque_limit):
             raise ValueError("a wheel_fault event scales torque_limit, which must then be finite")
 

@@ -72,7 +72,7 @@ def test_every_kind_is_drawn_and_the_ranges_hold():
         (lambda: EventSpec(families=(EventFamily("kick", (1, 2)),), count=(1, MAX_EVENTS + 1)), "events.count"),
         (lambda: EventSpec(families=EventFamily("kick", (1, 2))), "tuple of EventFamily"),
         (lambda: EventSpec(families=(EventFamily("kick", (1, 2)),), lever=-1), "lever"),
-        (lambda: EnvConfig(events=_one("kick", (1, 2), start=12.0)), "before the horizon"),
+        (lambda: EventSpec(families=(EventFamily("kick", (1, 2)),), window=(-1.0, 2.0)), "events.window must satisfy"),
         (lambda: EnvConfig(events=_one("wheel_fault", (0.1, 0.2)), torque_limit=math.inf, action_mode="physical"),
          "torque_limit"),
         (lambda: EnvConfig(events="some"), "events must be a EventSpec"),
