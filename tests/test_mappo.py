@@ -132,7 +132,7 @@ def test_loader_rejects_another_robot_count(tmp_path):
         load_policy(str(run / "policy.mappo"), torque)
     bad = tmp_path / "junk.mappo"
     bad.write_bytes(b"not a policy")
-    with pytest.raises(ValueError, match="cannot read"):
+    with pytest.raises(ValueError, match="is not a model file"):
         load_policy(str(bad), make_task(TASK).config)
 
 
