@@ -47,7 +47,7 @@ __all__ = [
     "task_episodes", "submission_rows", "check_output_file", "main",
 ]  # fmt: skip
 
-SPLITS = ("validation", "test", "generalisation", "train_formations")
+SPLITS = ("validation", "test", "final", "generalisation", "train_formations")
 
 
 def runs_on_reference(task: Task, policy: str) -> bool:

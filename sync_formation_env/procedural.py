@@ -42,6 +42,7 @@ from .formation import CircleCentre, Constant, ExponentialApproach, FixedCentre,
 __all__ = [
     "CENTRE_PATHS",
     "FormationRanges",
+    "FINAL_FORMATION_SEEDS",
     "FORMATION_SEED_RANGES",
     "TEST_FORMATION_SEEDS",
     "TRAIN_FORMATION_SEEDS",
@@ -63,8 +64,12 @@ VALIDATION_FORMATION_SEEDS = range(500_000, 1_000_000)
 TEST_FORMATION_SEEDS = range(1_000_000, 1_010_000)
 """Formation seeds held out for testing generalisation to unseen formations."""
 
+FINAL_FORMATION_SEEDS = range(1_010_000, 1_020_000)
+"""Formation seeds of the sealed final split: never used before the final scoring."""
+
 FORMATION_SEED_RANGES = {
     "train": TRAIN_FORMATION_SEEDS, "validation": VALIDATION_FORMATION_SEEDS, "test": TEST_FORMATION_SEEDS,
+    "final": FINAL_FORMATION_SEEDS,
 }  # fmt: skip
 """Role -> its formation seeds; the ranges are pairwise disjoint (``tests/test_seeds.py``)."""
 _SPLITS = FORMATION_SEED_RANGES

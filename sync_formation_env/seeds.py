@@ -8,6 +8,8 @@
   configuration, a checkpoint, a hyper-parameter — is made on these.
 * **Test seeds** (:data:`TEST_SEEDS`, 2 000 000 – 2 000 031): used once, for a final table, after
   every choice is made; nothing that selects reads them.
+* **Final seeds** (:data:`FINAL_SEEDS`, 5 000 000 – 5 000 031): the sealed final split of every task — scored once,
+  by one command (``python -m training.final``), for the headline rows; no other result reads them.
 * **Generalisation seeds** (:data:`GENERALISATION_SEEDS`, 4 000 000 – 4 000 031): the test episodes of a task's
   generalisation split (an event kind or magnitude range that training and validation never draw), used once.
 * ``evaluation.evaluate``'s default seeds (:data:`DEFAULT_EVAL_SEEDS`, 100–104) are development
@@ -22,7 +24,7 @@ from collections.abc import Iterable
 
 __all__ = [
     "TRAIN_SEED_OFFSET", "TRAIN_SEED_STRIDE", "MAX_TRAIN_SEEDS", "TRAINING_STREAM_RANGE", "VALIDATION_SEEDS",
-    "TEST_SEEDS", "GENERALISATION_SEEDS", "DEFAULT_EVAL_SEEDS", "training_stream_seeds", "check_disjoint_from_training",
+    "TEST_SEEDS", "GENERALISATION_SEEDS", "FINAL_SEEDS", "DEFAULT_EVAL_SEEDS", "training_stream_seeds", "check_disjoint_from_training",
 ]  # fmt: skip
 
 TRAIN_SEED_OFFSET = 1_000_000  #: first training stream
@@ -32,6 +34,7 @@ TRAINING_STREAM_RANGE = range(TRAIN_SEED_OFFSET, TRAIN_SEED_OFFSET + TRAIN_SEED_
 TEST_SEEDS: tuple[int, ...] = tuple(range(2_000_000, 2_000_032))  #: the final table only, used once
 VALIDATION_SEEDS: tuple[int, ...] = tuple(range(3_000_000, 3_000_016))  #: every selection
 GENERALISATION_SEEDS: tuple[int, ...] = tuple(range(4_000_000, 4_000_032))  #: generalisation split, used once
+FINAL_SEEDS: tuple[int, ...] = tuple(range(5_000_000, 5_000_032))  #: the sealed final split, scored once
 DEFAULT_EVAL_SEEDS = "100-104"  #: ``evaluation.evaluate --seeds`` default: development seeds
 
 

@@ -40,7 +40,7 @@ from .disturbances import DisturbanceSpec
 from .scenarios import FORMATION_EVENTS as _FORMATION_EVENTS
 from .scenarios import FORMATION_GENERALISATION_EVENTS as _FORMATION_GENERALISATION_EVENTS
 from .scenarios import make_config
-from .seeds import GENERALISATION_SEEDS, TEST_SEEDS, VALIDATION_SEEDS
+from .seeds import FINAL_SEEDS, GENERALISATION_SEEDS, TEST_SEEDS, VALIDATION_SEEDS
 
 __all__ = [
     "RANKING_METRICS",
@@ -125,6 +125,8 @@ class TaskSpec:
     :param generalisation_settings: settings of the ``"generalisation"`` split (e.g. an event kind that training
         and validation never draw); empty: the task has no such split.
     :param generalisation_seeds: its episodes (one per test formation on a procedural task).
+    :param final_seeds: the sealed final split's episodes (:data:`~sync_formation_env.seeds.FINAL_SEEDS`).
+    :param final_formations: its formations on a procedural task (from the ``final`` range; default: the first 32).
     """
 
     name: str
@@ -144,6 +146,8 @@ class TaskSpec:
     metric: RankingMetric = field(default_factory=RankingMetric)
     generalisation_settings: Mapping[str, Any] = field(default_factory=dict)
     generalisation_seeds: tuple[int, ...] = GENERALISATION_SEEDS
+    final_seeds: tuple[int, ...] = FINAL_SEEDS
+    final_formations: tuple[int, ...] = ()
 
     @property
     def id(self) -> str:
@@ -188,10 +192,14 @@ class Task:
     def formation_configs(self, which: str = "train") -> list[EnvConfig]:
         """The settings of each formation of ``which`` (``"train"``, ``"validation"``, ``"test"``); a task
         with one formation has one of each."""
-        if which not in ("train", "validation", "test"):
-            raise ValueError(f"which must be 'train', 'validation' or 'test', got {which!r}")
+        if which not in ("train", "validation", "test", "final"):
+            raise ValueError(f"which must be 'train', 'validation', 'test' or 'final', got {which!r}")
         if not self.spec.procedural:
             return [self.config]
+        if which == "final":
+            from .procedural import formation_seeds
+
+            return [self._formation(s) for s in (self.spec.final_formations or formation_seeds("final", 32))]
         seeds = {"train": self.spec.train_formations, "validation": self.spec.validation_formations,
                  "test": self.spec.test_formations}[which]  # fmt: skip
         return [self._formation(s) for s in seeds]
@@ -199,7 +207,8 @@ class Task:
     def episodes(self, split: str, *, reference: bool = False) -> list[tuple[EnvConfig, int]]:
         """``(settings, episode seed)`` of every episode of ``split``.
 
-        :param split: ``"validation"``, ``"test"``, ``"generalisation"`` (tasks with generalisation settings: the
+        :param split: ``"validation"``, ``"test"``, ``"final"`` (the sealed final split: new seeds and, on a
+            procedural task, new formations; :mod:`training.final` scores it once), ``"generalisation"`` (tasks with generalisation settings: the
             test formations under those settings, on :data:`~sync_formation_env.seeds.GENERALISATION_SEEDS`) or
             (procedural tasks) ``"train_formations"`` — the test seeds on the formations trained on, to measure
             the generalisation gap.
@@ -218,6 +227,8 @@ class Task:
             seeds, which = self.validation_seeds, "validation"
         elif split == "test":
             seeds, which = self.test_seeds, "test"
+        elif split == "final":
+            seeds, which = self.spec.final_seeds, "final"
         elif split == "train_formations" and self.spec.procedural:
             seeds, which = self.test_seeds, "train"
         else:
@@ -236,7 +247,7 @@ class Task:
     @property
     def splits(self) -> tuple[str, ...]:
         """The evaluation splits of this task."""
-        out = ("validation", "test")
+        out = ("validation", "test", "final")
         if self.spec.generalisation_settings:
             out += ("generalisation",)
         if self.spec.procedural:

@@ -447,3 +447,23 @@ def test_generated_tables_in_the_pages_are_current(page, marker, flag):
     text = (Path(__file__).resolve().parents[1] / page).read_text()
     shown = text.split(f"<!-- {marker}:start -->\n", 1)[1].split(f"\n<!-- {marker}:end -->", 1)[0]
     assert shown == fn(), f"{page}'s table is stale: python -m training.headline {flag}"
+
+
+def test_the_final_split_is_scored_once(tmp_path, capsys):
+    """training.final scores a headline row's best law and shipped models on the final split and refuses to score a
+    folder twice (a second scoring would make it a test split)."""
+    pytest.importorskip("torchrl")
+    import json
+
+    from training import final
+
+    out = tmp_path / "final"
+    assert final.main(["--out", str(out), "--tasks", "paper-vel-50ms-v0", "--max-episodes", "1"]) == 0
+    (rec,) = json.loads((out / "final.json").read_text())
+    assert rec["best_law"] == "uncoupled-cascade-scheduled" and rec["n_episodes"] == 1 and rec["ratio_final"] > 0
+    assert (out / "final.md").read_text().startswith("| task |")
+    for argv, match in ((["--out", str(out)], "is scored once"), (["--out", str(tmp_path / "x"), "--tasks", "nosuch"],
+                                                                   "no headline models")):  # fmt: skip
+        with pytest.raises(SystemExit):
+            final.main(argv)
+        assert match in capsys.readouterr().err

@@ -119,3 +119,24 @@ def test_formation_seed_roles_are_disjoint_and_tasks_keep_to_them():
         for role, seeds in (("train", spec.train_formations), ("validation", spec.validation_formations),
                             ("test", spec.test_formations)):  # fmt: skip
             assert seeds and all(s in FORMATION_SEED_RANGES[role] for s in seeds), (spec.id, role)
+
+
+def test_the_final_split_is_new_on_every_task():
+    """Every task has a sealed final split: seeds no other split uses and, on procedural tasks, formations of their
+    own range."""
+    from sync_formation_env.procedural import FORMATION_SEED_RANGES
+    from sync_formation_env.seeds import FINAL_SEEDS, GENERALISATION_SEEDS
+    from sync_formation_env.tasks import make_task, task_ids
+
+    others = set(VALIDATION_SEEDS) | set(TEST_SEEDS) | set(GENERALISATION_SEEDS) | set(TRAINING_STREAM_RANGE)
+    assert not set(FINAL_SEEDS) & others
+    for tid in task_ids():
+        task = make_task(tid)
+        assert "final" in task.splits
+        final = task.episodes("final")
+        assert len(final) == 32 and {s for _, s in final} <= set(FINAL_SEEDS)
+        if task.spec.procedural:
+            final_phi = {c.formation for c, _ in final}
+            test_phi = {c.formation for c, _ in task.episodes("test")}
+            assert not final_phi & test_phi
+            assert all(s in FORMATION_SEED_RANGES["final"] for s in (task.spec.final_formations or range(1_010_000, 1_010_032)))
