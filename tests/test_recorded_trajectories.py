@@ -157,15 +157,26 @@ PROBES = 64
 RTOL, ATOL = 1e-9, 1e-12
 
 
+def _step_norms(a: np.ndarray) -> list[float | None]:
+    """The L2 norm of each step's entries (the first axis) of a floating-point array (``None`` for a non-finite one)."""
+    if a.dtype.kind != "f" or a.ndim == 0 or a.shape[0] == 0:
+        return []
+    rows = np.asarray(a, dtype=np.float64).reshape(a.shape[0], -1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        n = np.sqrt(np.nansum(rows * rows, axis=1))
+    return [float(v) if math.isfinite(v) else None for v in n]
+
+
 def digest(a: np.ndarray) -> dict[str, Any]:
-    """What is recorded of one array: its exact bytes (sha256), shape, dtype, sum and summed magnitude, and
-    :data:`PROBES` of its values (``None`` for NaN) at evenly spaced positions."""
+    """What is recorded of one array: its exact bytes (sha256), shape, dtype, sum and summed magnitude,
+    :data:`PROBES` of its values (``None`` for NaN) at evenly spaced positions, and the norm of every step (so that
+    a change at one step, which sums and probes might miss, cannot pass)."""
     a = np.ascontiguousarray(a)
     x = a.astype(np.float64).ravel() if a.dtype.kind in "fbiu" else np.zeros(0)
     idx = np.unique(np.linspace(0, x.size - 1, min(PROBES, x.size)).round().astype(int)) if x.size else []
     return {"sha256": hashlib.sha256(a.tobytes()).hexdigest(), "shape": list(a.shape), "dtype": a.dtype.str,
             "sum": float(np.nansum(x)), "abs_sum": float(np.nansum(np.abs(x))),
-            "probe": [None if math.isnan(v) else float(v) for v in x[idx]]}  # fmt: skip
+            "probe": [None if math.isnan(v) else float(v) for v in x[idx]], "step_norm": _step_norms(a)}  # fmt: skip
 
 
 def _same(now: dict[str, Any], want: dict[str, Any]) -> bool:
@@ -184,7 +195,14 @@ def _same(now: dict[str, Any], want: dict[str, Any]) -> bool:
         return False
     a = np.array([np.nan if v is None else v for v in now["probe"]], dtype=float)
     b = np.array([np.nan if v is None else v for v in want["probe"]], dtype=float)
-    return a.shape == b.shape and bool(np.allclose(a, b, rtol=RTOL, atol=ATOL, equal_nan=True))
+    if a.shape != b.shape or not np.allclose(a, b, rtol=RTOL, atol=ATOL, equal_nan=True):
+        return False
+    s_now = np.array([np.nan if v is None else v for v in now.get("step_norm", [])], dtype=float)
+    s_want = np.array([np.nan if v is None else v for v in want.get("step_norm", [])], dtype=float)
+    width = math.prod(want["shape"][1:]) if len(want["shape"]) > 1 else 1
+    return s_now.shape == s_want.shape and bool(
+        np.allclose(s_now, s_want, rtol=RTOL, atol=ATOL * math.sqrt(width), equal_nan=True)
+    )
 
 
 def _recorded() -> dict[str, dict[str, dict[str, object]]]:
@@ -225,6 +243,23 @@ def test_the_rounding_tolerance_still_catches_a_change_of_behaviour():
         del CASES["_heavier"]
     assert not _same(digest(moved["pose"]), want["pose"])
     assert not _same(digest(moved["position_error"]), want["position_error"])
+
+
+def test_a_change_at_one_step_that_sums_and_probes_miss_is_caught():
+    """A localised change — one value of one step moved by half the sums' tolerance, away from every probe — passes
+    the sums and the probes; the per-step norms catch it."""
+    arrays = record_case("paper_rk4_B1")
+    a = arrays["position_error"]
+    want = digest(a)
+    x = a.astype(np.float64).ravel()
+    probes = set(np.unique(np.linspace(0, x.size - 1, min(PROBES, x.size)).round().astype(int)).tolist())
+    k = next(i for i in range(x.size // 2, x.size) if i not in probes and abs(x[i]) > 1e-3)
+    changed = a.copy()
+    changed.flat[k] += 0.5 * RTOL * want["abs_sum"]
+    now = digest(changed)
+    without_steps = {**now, "step_norm": []}
+    assert _same(without_steps, {**want, "step_norm": []})  # the sums and probes alone let it through
+    assert not _same(now, want)
 
 
 def test_the_cases_exercise_what_they_name():
