@@ -32,6 +32,7 @@ nav:
       - "Procedural grid table (MAPPO on drawn formations)": results/procedural/leaderboard.md
       - "Robust grid table (MAPPO on mismatch, noisy, slippery)": results/robust/leaderboard.md
       - "Formation grid table": results/formation/leaderboard/leaderboard.md
+      - "The sealed final split": results/final/final.md
       - "Formation sweep (velocity task)": results/formation/sweep_vel/summary.md
       - "Formation sweep (torque task)": results/formation/sweep_torque/summary.md
       - "Residual experiment (a)": results/residual_experiment.md
