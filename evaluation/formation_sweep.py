@@ -225,7 +225,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         tqdm = None  # type: ignore[assignment]
     todo = [law for law in laws if law.label not in done]
     bar = tqdm(total=len(todo), desc="laws", unit="law") if tqdm else None
-    n_eps = 0
     for law in todo:
         r = evaluate_law(args.task, law, "validation", args.max_episodes)
         s = r["summary"]

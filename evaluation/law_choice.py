@@ -19,21 +19,19 @@ from typing import Any
 
 import numpy as np
 
-from baselines import CASCADE_POLICY_NAMES, POLICY_NAMES, VELOCITY_POLICY_NAMES
+from baselines import POLICY_NAMES
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.tasks import make_task
 
+from .candidates import analytic_candidates
 from .task_eval import evaluate_on_task
 
 __all__ = ["candidate_laws", "bootstrap_choice", "main"]
 
 
 def candidate_laws(task_id: str) -> list[str]:
-    """The named laws that may be a task's best (as the leaderboard has them): every torque law, the cascade laws and,
-    on a velocity task, the velocity laws; ``zero`` and ``random`` left out."""
-    velocity = make_task(task_id).config.action_interface == "velocity"
-    return [n for n in POLICY_NAMES if n not in ("zero", "random") and (velocity or n not in VELOCITY_POLICY_NAMES)
-            or n in CASCADE_POLICY_NAMES]  # fmt: skip
+    """The laws that may be a task's best, as the leaderboard chooses among them (``zero`` left out)."""
+    return [n for n in analytic_candidates(task_id) if n != "zero"]
 
 
 def bootstrap_choice(scores: dict[str, np.ndarray], resamples: int, seed: int = 0) -> dict[str, float]:

@@ -209,9 +209,9 @@ def check_policy_spec(spec: str) -> None:
         raise ValueError(f"model file {spec!r} does not exist")
     if suffix in POLICY_LOADERS or _plugins().get(suffix) != _OWN_LOADERS.get(suffix[1:]):
         return  # someone else's loader: its own checks
-    from sync_formation_env.companions import _importable
+    from sync_formation_env.companions import module_available
 
-    missing = [m for m in _REQUIRES.get(suffix[1:], ()) if not _importable(m)]
+    missing = [m for m in _REQUIRES.get(suffix[1:], ()) if not module_available(m)]
     if missing:
         raise ValueError(f"loading {suffix!r} model files needs {', '.join(missing)}: "
                          f"pip install 'sync-formation-env[{_EXTRAS[suffix[1:]]}]'")  # fmt: skip

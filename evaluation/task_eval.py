@@ -164,8 +164,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         p.error(str(exc))
     shown = ("rms_position_error", "final_position_error", "rms_sync_error", "terminated")
-    if make_task(args.task).metric.name != "rms_position_error":
-        shown = (make_task(args.task).metric.name, "rms_position_error_after_event", "rms_sync_error_after_event",
+    if task.metric.name != "rms_position_error":
+        shown = (task.metric.name, "rms_position_error_after_event", "rms_sync_error_after_event",
                  "peak_sync_error_after_event", "recovery_time", "closest_approach", "terminated")  # fmt: skip
     print("| policy | " + " | ".join(shown) + " |")
     print("|---" * (len(shown) + 1) + "|")

@@ -23,7 +23,7 @@ import sys
 from types import ModuleType
 
 __all__ = [
-    "DISTRIBUTION", "COMPANIONS", "check_companion", "require_extra", "evaluate", "train", "experiment", "tune",
+    "DISTRIBUTION", "COMPANIONS", "check_companion", "require_extra", "module_available", "evaluate", "train", "experiment", "tune",
 ]  # fmt: skip
 
 DISTRIBUTION = "sync-formation-env"
@@ -61,12 +61,12 @@ def require_extra(extra: str, modules: tuple[str, ...], what: str) -> None:
     :param what: the command, for the message.
     """
 
-    missing = [m for m in modules if not _importable(m)]
+    missing = [m for m in modules if not module_available(m)]
     if missing:
         sys.exit(f"error: {what} needs {', '.join(missing)}: pip install '{DISTRIBUTION}[{extra}]'")
 
 
-def _importable(module: str) -> bool:
+def module_available(module: str) -> bool:
     """Whether ``module`` can be imported (a module set to ``None`` in ``sys.modules`` counts as missing)."""
     import importlib.util
 

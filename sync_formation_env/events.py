@@ -192,7 +192,7 @@ class EventSpec:
         :param config: the environment settings.
         :param batch_size: ``B``.
         """
-        return EventOption(self, batch_size, config.n_robots, config.torque_limit) if self.enabled else None
+        return EventOption(self, batch_size, config.n_robots, config.torque_limit, config.dt) if self.enabled else None
 
 
 class EventOption(EngineOption):
@@ -203,20 +203,28 @@ class EventOption(EngineOption):
     :param batch_size: ``B``.
     :param n_robots: ``N``.
     :param torque_limit: ``τ_max`` [N·m] that a wheel fault scales.
+    :param dt: the physics step [s] (a kick acts during the one that starts at or after its start).
     """
 
-    def __init__(self, spec: EventSpec, batch_size: int, n_robots: int, torque_limit: float) -> None:
+    def __init__(self, spec: EventSpec, batch_size: int, n_robots: int, torque_limit: float, dt: float) -> None:
         super().__init__(batch_size, n_robots)
         self.spec = spec
         self.torque_limit = float(torque_limit)
+        self.dt = float(dt)
         self._table = np.zeros((batch_size, MAX_EVENTS, len(EVENT_COLUMNS)))
-        self._rows = np.arange(batch_size)
+        # the table's integer columns and each kick's physics step, derived once per draw (not every physics step)
+        self._kind = np.zeros((batch_size, MAX_EVENTS), dtype=np.int64)
+        self._robot = np.zeros((batch_size, MAX_EVENTS), dtype=np.int64)
+        self._kick_step = np.zeros((batch_size, MAX_EVENTS))
         self._lateral: np.ndarray | None = None
 
     def draw(self, ids: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
         """Draw the events of the environments ``ids``, one episode each, from their generators."""
         for k, i in enumerate(ids):
             self._table[i] = self.spec.draw(rngs[k], self.n_robots)
+        self._kind[ids] = self._table[ids, :, 0].astype(np.int64)
+        self._robot[ids] = self._table[ids, :, 1].astype(np.int64)
+        self._kick_step[ids] = np.ceil(self._table[ids, :, 2] / self.dt - 1e-9)
 
     def table(self) -> np.ndarray:
         """The drawn events ``(B, MAX_EVENTS, 6)`` (a copy; columns :data:`EVENT_COLUMNS`, kind 0: no event)."""
@@ -224,11 +232,9 @@ class EventOption(EngineOption):
 
     def forces(self, step: PhysicsStep) -> None:
         t = step.time[:, None]  # (B, 1)
-        tab = self._table
-        kind, robot = tab[..., 0].astype(np.int64), tab[..., 1].astype(np.int64)
+        tab, kind, robot = self._table, self._kind, self._robot
         start, end, mag, detail = tab[..., 2], tab[..., 3], tab[..., 4], tab[..., 5]
-        first = np.ceil(start / step.dt - 1e-9)  # the kick's physics step
-        kick = (kind == EVENT_CODES["kick"]) & (np.rint(t / step.dt) == first)
+        kick = (kind == EVENT_CODES["kick"]) & (np.rint(t / step.dt) == self._kick_step)
         on = (kind != 0) & (t >= start - 1e-9 * step.dt) & (t < end - 1e-9 * step.dt)
         on = np.where(kind == EVENT_CODES["kick"], kick, on)
         if not on.any():

@@ -37,9 +37,7 @@ from typing import Any
 
 from .config import EnvConfig, RewardWeights
 from .disturbances import DisturbanceSpec
-from .scenarios import FORMATION_EVENTS as _FORMATION_EVENTS
-from .scenarios import FORMATION_GENERALISATION_EVENTS as _FORMATION_GENERALISATION_EVENTS
-from .scenarios import make_config
+from .scenarios import FORMATION_EVENTS, FORMATION_GENERALISATION_EVENTS, make_config
 from .seeds import FINAL_SEEDS, GENERALISATION_SEEDS, TEST_SEEDS, VALIDATION_SEEDS
 
 __all__ = [
@@ -443,9 +441,6 @@ def _register_suite() -> None:
     )
 
 
-#: the formation tasks' events (:data:`~sync_formation_env.scenarios.FORMATION_EVENTS`, the ``disturbed``
-#: scenario's) and their generalisation split's
-FORMATION_EVENTS, FORMATION_GENERALISATION_EVENTS = _FORMATION_EVENTS, _FORMATION_GENERALISATION_EVENTS
 #: the formation tasks' ranking: the formation cost with w_ε = 1 from the first event on
 FORMATION_METRIC = RankingMetric("formation_cost", sync_weight=1.0, window="first_event")
 #: their reward: the bounded one with the synchronisation term as heavy as the position term and sharp at the

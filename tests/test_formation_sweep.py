@@ -70,3 +70,18 @@ def test_the_episode_figure_is_drawn_and_bad_episodes_are_refused(tmp_path, caps
     with pytest.raises(SystemExit):
         formation_episode.main(["--out", str(out), "--episode", "99"])
     assert "--episode must be in [0, 15]" in capsys.readouterr().err
+
+
+def test_the_law_choice_bootstrap_counts_how_often_each_law_wins():
+    import numpy as np
+
+    from evaluation.candidates import analytic_candidates
+    from evaluation.law_choice import bootstrap_choice, candidate_laws
+
+    scores = {"a": np.array([1.0, 1.0, 1.0, 1.0]), "b": np.array([0.5, 0.5, 0.5, 10.0]), "c": np.full(4, 5.0)}
+    counts = bootstrap_choice(scores, 4000, seed=1)
+    assert set(counts) <= {"a", "b"} and abs(sum(counts.values()) - 1.0) < 1e-12
+    # b's mean is below a's only when its 10.0 episode is not drawn at all in 4: P = (3/4)^4
+    assert counts["b"] == pytest.approx(0.75**4, abs=0.03)
+    task = "paper-vel-50ms-v0"
+    assert candidate_laws(task) == [n for n in analytic_candidates(task) if n != "zero"]

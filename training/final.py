@@ -45,9 +45,8 @@ FINAL_MODELS: dict[str, tuple[str, tuple[str, ...]]] = {
 }  # fmt: skip
 
 
-def _best_law(task_id: str) -> tuple[str, float, str]:
-    """The headline row's best law, its test score and the ranking metric (from the shipped result files)."""
-    rows = [r for _, r in load_rows() if r["task"] == task_id]
+def _best_law(rows: list[dict[str, Any]]) -> tuple[str, float, str]:
+    """The headline row's best law, its test score and the ranking metric, from the task's shipped rows."""
     metric = next((r.get("ranking_metric") for r in rows if r.get("ranking_metric")), "rms_position_error")
     law = next(r["best_analytic"] for r in rows if r["learner"] != "analytic")
     test = next(r[metric] for r in rows if r["policy"] == law)
@@ -57,9 +56,11 @@ def _best_law(task_id: str) -> tuple[str, float, str]:
 def score_final(tasks: Sequence[str], max_episodes: int | None = None) -> list[dict[str, Any]]:
     """One record per task: the best law and the headline learner's shipped seeds on the final split."""
     out = []
+    shipped = load_rows()
     for task_id in tasks:
         label, files = FINAL_MODELS[task_id]
-        law, law_test, metric = _best_law(task_id)
+        rows = [r for _, r in shipped if r["task"] == task_id]
+        law, law_test, metric = _best_law(rows)
         res_law = evaluate_on_task(task_id, law, "final", max_episodes=max_episodes)
         seeds = [evaluate_on_task(task_id, str(MODELS / f), "final", max_episodes=max_episodes) for f in files]
         on_test = [evaluate_on_task(task_id, str(MODELS / f), "test", max_episodes=max_episodes) for f in files]
@@ -67,7 +68,7 @@ def score_final(tasks: Sequence[str], max_episodes: int | None = None) -> list[d
         learned = np.array([r["summary"][metric]["mean"] for r in seeds])
         sync = np.array([r["summary"]["rms_sync_error"]["mean"] for r in seeds])
         law_final = res_law["summary"][metric]["mean"]
-        row = next(r for _, r in load_rows() if r["task"] == task_id and r["policy"] == label)
+        row = next(r for r in rows if r["policy"] == label)
         out.append({
             "task": task_id, "metric": metric, "best_law": law, "law_test": law_test, "law_final": law_final,
             "learner": label, "models": list(files), "learner_final": float(learned.mean()),

@@ -92,8 +92,9 @@ def headline_table(results: Path = RESULTS) -> str:
 def current_table(results: Path = RESULTS) -> str:
     """Every row of the shipped leaderboard files, one per task × policy (docs/leaderboard.md opens with it): the
     row with the most training seeds where several files hold one, the task's best law first."""
+    every = load_rows(results)
     keep: dict[tuple[str, str], tuple[str, dict[str, Any]]] = {}
-    for f, r in load_rows(results):
+    for f, r in every:
         key = (r["task"], r["policy"])
         if r["learner"] == "analytic" and r["policy"] != r.get("best_analytic"):
             continue
@@ -106,7 +107,7 @@ def current_table(results: Path = RESULTS) -> str:
         rows = sorted((v for k, v in keep.items() if k[0] == task),
                       key=lambda fr: (fr[1]["learner"] != "analytic", fr[1]["ratio_to_best_analytic"]))  # fmt: skip
         for f, r in rows:
-            law = next(x for g, x in load_rows(results) if g == f and x["task"] == task and x["policy"] == r["best_analytic"])
+            law = next(x for g, x in every if g == f and x["task"] == task and x["policy"] == r["best_analytic"])
             metric = r.get("ranking_metric", "rms_position_error")
             name = f"{r['policy']} (best law)" if r["learner"] == "analytic" else r["policy"]
             lines.append(

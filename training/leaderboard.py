@@ -42,7 +42,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from baselines import POLICY_NAMES, VELOCITY_POLICY_NAMES
+from evaluation.candidates import analytic_candidates, shown_laws
 from evaluation.task_eval import evaluate_on_task
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.companions import require_extra
@@ -60,35 +60,7 @@ __all__ = [
     "main",
 ]  # fmt: skip
 
-TORQUE_LAWS = ("zero", "synchronous", "uncoupled")
-
-
 # --- analytic references -----------------------------------------------------------------------
-def _laws_for(task_id: str) -> list[str]:
-    """The laws shown on every task: :data:`TORQUE_LAWS`, plus the velocity laws on a velocity task."""
-    laws = list(TORQUE_LAWS)
-    if make_task(task_id).config.action_interface == "velocity":
-        laws += list(VELOCITY_POLICY_NAMES)
-    return laws
-
-
-def analytic_candidates(task_id: str, variants: Sequence[str] | None = None) -> list[str]:
-    """Every named analytic law that may be a task's best: the shown laws, each realisation × gain
-    variant of the synchronous and uncoupled laws and the velocity-level cascade laws
-    (``baselines.POLICY_NAMES``, without ``random``).
-
-    :param variants: only these variants beside the shown laws (``None``: every one), e.g. for a quick run.
-    """
-    laws = _laws_for(task_id)
-    every = [n for n in POLICY_NAMES if n not in laws and n != "random" and n not in VELOCITY_POLICY_NAMES]
-    if variants is None:
-        return laws + every
-    unknown = [v for v in variants if v not in every]
-    if unknown:
-        raise ValueError(f"unknown law variant(s) {unknown}; variants: {', '.join(every)}")
-    return laws + [n for n in every if n in variants]
-
-
 def analytic_references(
     task_id: str, max_episodes: int | None = None, variants: Sequence[str] | None = None
 ) -> dict[str, Any]:
@@ -112,7 +84,7 @@ def analytic_references(
 
     best = best_of(list(val))
     best_torque = best_of([n for n in val if val[n]["interface"] == "torque"])  # a residual task's base
-    shown = list(dict.fromkeys([*_laws_for(task_id), best_torque, best]))
+    shown = list(dict.fromkeys([*shown_laws(task_id), best_torque, best]))
     test = {law: evaluate_on_task(task_id, law, "test", max_episodes=max_episodes) for law in shown}
     out = {"best": best, "best_torque": best_torque, "metric": metric, "candidates": list(val), "validation": val,
            "test": test}  # fmt: skip
