@@ -1,34 +1,33 @@
-"""The open-loop oracle with exact gradients: every 5 ms torque of the whole episode, from several starts.
+"""The open-loop oracle with exact gradients: the best torque sequence found for every robot of an episode.
 
     python -m evaluation.oracle_exact --task mismatch-torque-5ms-v0 --law uncoupled-cascade-scheduled --episodes 16
-
-(13 minutes on a 2-core Intel Xeon; the defaults are the settings of docs/leaderboard.md's numbers.)
 
 :mod:`evaluation.oracle` optimises the first seconds of torques on a coarse grid with finite
 differences, from the law's own torques, and keeps the law's errors after its horizon. This module
 searches the same problem — the lowest ``Σ_t ‖e_i(t)‖²`` reachable with full knowledge of the episode (drawn
-parameters, initial state, targets) — without those shortcuts; what it reports is the best torque sequence
-*found*, an upper bound on that optimum (a local optimiser with an iteration cap), not a lower bound on what a
-policy can reach, on tasks whose physics is
-the plain rigid model (``paper``, ``mismatch``, ``noisy``: sensing changes what a policy sees, not the
-physics):
+parameters, initial state, targets) — without those shortcuts, on tasks whose physics is the plain rigid model
+(``paper``, ``mismatch``, ``noisy``: sensing changes what a policy sees, not the physics):
 
 * **Exact gradients.** With the torques held over each physics step, the speed and yaw rate are
-  cumulative sums of the torques and the engine's RK4 step is a closed-form function of them, so a
-  whole episode is a few vectorised array operations in torch (float64) with autograd gradients —
-  no time loop, no finite differences.
-* **The whole episode at the physics step.** Every torque of every 5 ms step is a variable (4000 per
-  robot on a 10 s episode), inside the torque box, optimised by L-BFGS-B (scipy).
+  cumulative sums of the torques and the engine's RK4 step is a closed-form function of them
+  (:func:`model_positions`); its adjoint (:func:`cost_and_gradient`) is written out in numpy, so one
+  evaluation of a robot's 3 s cost and gradient is a few dozen array operations — no time loop, no
+  finite differences.
+* **Every problem on its own.** A robot's error depends only on its own torques, so every (episode, robot,
+  start) is an independent problem, solved inside the torque box by L-BFGS-B (scipy) until a stated
+  tolerance stops it (:class:`Tolerance`:
+  projected gradient ``gtol``, relative cost reduction ``ftol``, an iteration cap), coarse to fine (25 ms pieces, then every 5 ms torque), in parallel processes. Each
+  problem's stopping status, iterations, projected-gradient norm and cost along the iterations are recorded.
 * **Several starts.** Each robot's problem is non-convex (turn left or right, drive forwards or
   backwards), so it is solved from the torques of several analytic laws (``--starts``), from zero
-  torques and from ``--random-starts`` random ones; each robot keeps its best start (the robots'
-  errors do not depend on one another's torques).
+  torques and from ``--random-starts`` random ones; each robot keeps its best start.
 * **Checked on the engine.** The kept torques are replayed, open-loop, on the environment's own
   engine; the reported errors are the engine's, so the oracle's number is one that a torque
-  sequence really reaches (an upper bound on the optimum) — never the torch model's.
+  sequence really reaches — never the model's.
 
-It is still a local optimum over a finite set of starts: it can only overstate the lowest reachable
-error. Needs torch (the ``train`` extra) and scipy (the ``ray`` extra).
+What it reports is the best sequence **found**: a local optimum over a finite set of starts, so an upper bound
+on the lowest reachable error, not a lower bound on what a policy can reach (no relaxation or dual is
+computed). Needs scipy (the ``ray`` or ``all`` extra).
 """
 
 from __future__ import annotations
@@ -36,6 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -49,9 +49,12 @@ from sync_formation_env.engine import Engine
 from sync_formation_env.tasks import make_task
 
 from .rollout import run_episodes
-from .task_eval import task_episodes
+from .task_eval import check_output_file, task_episodes
 
-__all__ = ["EpisodeProblem", "OpenLoopThenLaw", "episode_problem", "model_positions", "optimise", "replay", "main"]
+__all__ = [
+    "EpisodeProblem", "OpenLoopThenLaw", "Stage", "Tolerance", "convergence_summary", "cost_and_gradient", "episode_problem",
+    "model_positions", "optimise", "projected_gradient", "replay", "solve", "main",
+]  # fmt: skip
 
 DEFAULT_STARTS = ("uncoupled-cascade-scheduled", "uncoupled-heading_velocity-tuned", "uncoupled", "synchronous")
 
@@ -121,102 +124,272 @@ def episode_problem(cfg: EnvConfig, seed: int, laws: tuple[str, ...], random_sta
     return EpisodeProblem(int(seed), engine.robot_state[0].copy(), accel, desired, starts)
 
 
-def model_positions(u: Any, state0: Any, accel: Any, dt: float) -> Any:
+def model_positions(u: np.ndarray, state0: np.ndarray, accel: np.ndarray, dt: float) -> np.ndarray:
     """Positions after every step, ``(T, P, 2)``, of ``P`` robots under normalised torques ``u`` ``(T, P, 2)``.
 
     The engine's RK4 step with the torques held over the step, written in closed form: ``v`` and ``ω``
     change linearly within a step, θ quadratically, and the position update is the RK4 quadrature of
-    ``v (cos θ, sin θ)`` at the stage values the engine uses. Torch tensors in, torch tensors out.
-    """
-    import torch
+    ``v (cos θ, sin θ)`` at the stage values the engine uses.
 
+    :param state0: ``(P, 5)`` states ``(x, y, θ, v, ω)`` at the start.
+    :param accel: ``(P, 2)`` forward and yaw acceleration per unit of normalised torque.
+    """
+    return _forward(np.asarray(u, dtype=np.float64), state0, accel, dt)[0]
+
+
+def _exclusive_cumsum(a: np.ndarray) -> np.ndarray:
+    out = np.empty_like(a)
+    out[0] = 0.0
+    np.cumsum(a[:-1], axis=0, out=out[1:])
+    return out
+
+
+def _reverse_cumsum(a: np.ndarray, exclusive: bool = False) -> np.ndarray:
+    out = np.cumsum(a[::-1], axis=0)[::-1]
+    if exclusive:
+        out = np.concatenate([out[1:], np.zeros_like(out[:1])])
+    return out
+
+
+def _forward(
+    u: np.ndarray, state0: np.ndarray, accel: np.ndarray, dt: float
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     acc = (u[..., 0] + u[..., 1]) * accel[:, 0]  # (T, P) v̇
     alpha = (u[..., 0] - u[..., 1]) * accel[:, 1]  # ω̇
-    zero = torch.zeros_like(acc[:1])
-    v = state0[:, 3] + dt * torch.cumsum(torch.cat([zero, acc[:-1]]), 0)  # speed at each step's start
-    w = state0[:, 4] + dt * torch.cumsum(torch.cat([zero, alpha[:-1]]), 0)
-    dtheta = dt * w + 0.5 * dt * dt * alpha
-    theta = state0[:, 2] + torch.cumsum(torch.cat([zero, dtheta[:-1]]), 0)
+    v = state0[:, 3] + dt * _exclusive_cumsum(acc)  # speed at each step's start
+    w = state0[:, 4] + dt * _exclusive_cumsum(alpha)
+    theta = state0[:, 2] + _exclusive_cumsum(dt * w + 0.5 * dt * dt * alpha)
     h = 0.5 * dt
     v2, w2, v4 = v + h * acc, w + h * alpha, v + dt * acc
     th2, th3, th4 = theta + h * w, theta + h * w2, theta + dt * w2
-    dx = (v * torch.cos(theta) + 2 * v2 * (torch.cos(th2) + torch.cos(th3)) + v4 * torch.cos(th4)) * (dt / 6)
-    dy = (v * torch.sin(theta) + 2 * v2 * (torch.sin(th2) + torch.sin(th3)) + v4 * torch.sin(th4)) * (dt / 6)
-    return state0[:, :2] + torch.cumsum(torch.stack([dx, dy], -1), 0)
+    c1, s1, c2, s2, c3, s3, c4, s4 = (f(t) for t in (theta, th2, th3, th4) for f in (np.cos, np.sin))
+    dx = (v * c1 + 2 * v2 * (c2 + c3) + v4 * c4) * (dt / 6)
+    dy = (v * s1 + 2 * v2 * (s2 + s3) + v4 * s4) * (dt / 6)
+    pos = state0[:, :2] + np.cumsum(np.stack([dx, dy], -1), axis=0)
+    saved = {"v": v, "v2": v2, "v4": v4, "c1": c1, "s1": s1, "c2": c2, "s2": s2, "c3": c3, "s3": s3, "c4": c4, "s4": s4}
+    return pos, saved
+
+
+def cost_and_gradient(
+    u: np.ndarray, state0: np.ndarray, accel: np.ndarray, desired: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each robot's ``Σ_t ‖q_t^d − q_t‖²`` ``(P,)`` and its exact gradient with respect to ``u`` ``(T, P, 2)``.
+
+    The gradient is the adjoint of :func:`model_positions`, written out by hand (reverse cumulative sums
+    through the RK4 stages) so that one evaluation is a few dozen numpy operations; ``tests/test_oracle_exact.py``
+    checks it against finite differences.
+    """
+    pos, k = _forward(u, state0, accel, dt)
+    r = desired - pos
+    cost = np.sum(r * r, axis=(0, 2))
+    gd = _reverse_cumsum(-2.0 * r)  # ∂cost/∂(dx, dy) of each step: every later position moves with it
+    f = dt / 6
+    gx, gy = gd[..., 0] * f, gd[..., 1] * f
+    v, v2, v4 = k["v"], k["v2"], k["v4"]
+    g_v = k["c1"] * gx + k["s1"] * gy
+    g_th = v * (k["c1"] * gy - k["s1"] * gx)
+    g_v2 = 2 * ((k["c2"] + k["c3"]) * gx + (k["s2"] + k["s3"]) * gy)
+    g_th2 = 2 * v2 * (k["c2"] * gy - k["s2"] * gx)
+    g_th3 = 2 * v2 * (k["c3"] * gy - k["s3"] * gx)
+    g_v4 = k["c4"] * gx + k["s4"] * gy
+    g_th4 = v4 * (k["c4"] * gy - k["s4"] * gx)
+    h = 0.5 * dt
+    g_th = g_th + g_th2 + g_th3 + g_th4  # th2 = θ + h w, th3 = θ + h w2, th4 = θ + dt w2
+    g_w2 = h * g_th3 + dt * g_th4
+    g_w = h * g_th2 + g_w2  # w2 = w + h α
+    g_alpha = h * g_w2
+    g_v = g_v + g_v2 + g_v4  # v2 = v + h a, v4 = v + dt a
+    g_acc = h * g_v2 + dt * g_v4
+    g_dtheta = _reverse_cumsum(g_th, exclusive=True)  # θ_t = θ_0 + Σ_{s<t} dθ_s
+    g_w = g_w + dt * g_dtheta  # dθ = dt w + ½ dt² α
+    g_alpha = g_alpha + 0.5 * dt * dt * g_dtheta + dt * _reverse_cumsum(g_w, exclusive=True)
+    g_acc = g_acc + dt * _reverse_cumsum(g_v, exclusive=True)
+    ga, gal = g_acc * accel[:, 0], g_alpha * accel[:, 1]
+    return cost, np.stack([ga + gal, ga - gal], axis=-1)
+
+
+@dataclass
+class Stage:
+    """One stage of one problem: its grid, how it stopped and the cost along the way."""
+
+    piece_steps: int
+    status: int
+    message: str
+    iterations: int
+    evaluations: int
+    cost: float
+    projected_gradient: float
+    trace: list[tuple[int, float]]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"piece_steps": self.piece_steps, "status": self.status, "message": self.message,
+                "iterations": self.iterations, "evaluations": self.evaluations, "cost": self.cost,
+                "projected_gradient": self.projected_gradient, "trace": [list(p) for p in self.trace]}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """When an L-BFGS-B stage stops: the projected gradient below ``gtol`` (the largest component of the
+    projection of ``−∇`` on the torque box: zero at a stationary point), an iteration's relative cost reduction
+    below ``ftol``, or ``max_iter`` iterations."""
+
+    gtol: float = 1e-8
+    ftol: float = 1e-12
+    max_iter: int = 50_000
+
+    def __post_init__(self) -> None:
+        if not (self.ftol > 0 and self.gtol > 0 and self.max_iter >= 1):
+            raise ValueError(f"need ftol > 0, gtol > 0 and max_iter >= 1, got {self}")
+
+
+def projected_gradient(x: np.ndarray, g: np.ndarray) -> float:
+    """``max |P(x − g) − x|`` on the box ``[−1, 1]``: zero exactly at a stationary point of the box problem."""
+    return float(np.max(np.abs(np.clip(x - g, -1.0, 1.0) - x))) if x.size else 0.0
+
+
+def _trace_points(n: int) -> set[int]:
+    """The iterations at which a stage's cost is recorded: 40 log-spaced ones, then every thousandth."""
+    return {int(round(v)) for v in np.geomspace(1, max(n, 1), 40)}
+
+
+class _Objective:
+    """One robot's cost and gradient on torques held over pieces of ``per`` steps; keeps the last cost and counts
+    the optimiser's iterations."""
+
+    def __init__(self, state0: np.ndarray, accel: np.ndarray, desired: np.ndarray, dt: float, per: int) -> None:
+        self.s0, self.acc, self.des, self.dt, self.per = state0[None], accel[None], desired[:, None], dt, per
+        self.steps, self.cost, self.iterations = desired.shape[0], float("nan"), 0
+
+    def __call__(self, z: np.ndarray) -> tuple[float, np.ndarray]:
+        u = np.repeat(z.reshape(-1, 2), self.per, axis=0)[: self.steps, None]
+        c, g = cost_and_gradient(u, self.s0, self.acc, self.des, self.dt)
+        g = g[:, 0] if self.per == 1 else np.add.reduceat(g[:, 0], np.arange(0, self.steps, self.per), axis=0)
+        self.cost = float(c[0])
+        return self.cost, g.reshape(-1)
+
+
+def solve(
+    state0: np.ndarray, accel: np.ndarray, desired: np.ndarray, start: np.ndarray, dt: float,
+    pieces: tuple[int, ...] = (5, 1), tol: Tolerance = Tolerance(),
+) -> tuple[np.ndarray, list[Stage]]:  # fmt: skip
+    """Minimise one robot's ``Σ_t ‖q_t^d − q_t‖²`` over its normalised torques in the box, from one start.
+
+    L-BFGS-B (scipy) with the exact gradient of :func:`cost_and_gradient`, coarse to fine: the torques held over
+    ``pieces[0]`` physics steps, then, from that solution, over ``pieces[1]``, ... (on the finest grid alone
+    L-BFGS-B creeps: an early torque moves every later position through a double integration, so the problem is
+    badly conditioned). Each stage runs until ``tol`` stops it.
+
+    :param state0: ``(5,)`` the robot's state at reset; ``accel`` ``(2,)``; ``desired`` ``(T, 2)`` its targets after
+        every step; ``start`` ``(T, 2)`` the torques to start from.
+    :returns: the torques ``(T, 2)`` of the last stage and a :class:`Stage` record per stage.
+    """
+    from scipy.optimize import minimize
+
+    steps = desired.shape[0]
+    x = np.asarray(start, dtype=np.float64)[:steps]
+    stages = []
+    marks = _trace_points(tol.max_iter)
+    for per in pieces:
+        k = -(-steps // per)
+        z0 = np.clip(np.stack([x[i * per : (i + 1) * per].mean(axis=0) for i in range(k)]).reshape(-1), -1.0, 1.0)
+        fun = _Objective(state0, accel, desired, dt, per)
+        trace: list[tuple[int, float]] = [(0, fun(z0)[0])]
+
+        def record(_: np.ndarray, fun: _Objective = fun, trace: list[tuple[int, float]] = trace) -> None:
+            fun.iterations += 1
+            if fun.iterations in marks or fun.iterations % 1000 == 0:
+                trace.append((fun.iterations, fun.cost))
+
+        res = minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=[(-1.0, 1.0)] * z0.size, callback=record,
+                       options={"maxiter": tol.max_iter, "maxfun": 2 * tol.max_iter, "ftol": tol.ftol,
+                                "gtol": tol.gtol})  # fmt: skip
+        cost, grad = fun(res.x)
+        if trace[-1][0] != int(res.nit):
+            trace.append((int(res.nit), cost))
+        stages.append(Stage(per, int(res.status), str(res.message), int(res.nit), int(res.nfev), cost,
+                            projected_gradient(res.x, grad), trace))  # fmt: skip
+        x = np.repeat(res.x.reshape(k, 2), per, axis=0)[:steps]
+    return x, stages
+
+
+def _solve_job(job: tuple) -> tuple[int, int, str, np.ndarray, list[Stage]]:
+    e, i, name, state0, accel, desired, start, dt, pieces, tol = job
+    u, stages = solve(state0, accel, desired, start, dt, pieces, tol)
+    return e, i, name, u, stages
 
 
 def optimise(
     problems: list[EpisodeProblem],
     dt: float,
-    max_iter: int = 2000,
+    tol: Tolerance = Tolerance(),
     pieces: tuple[int, ...] = (5, 1),
     horizon_steps: int | None = None,
+    workers: int = 1,
     progress: bool = True,
-) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Minimise every robot's ``Σ_t ‖e‖²`` from every start; keep each robot's best start.
+) -> tuple[np.ndarray, np.ndarray, list[str], list[dict[str, Any]]]:
+    """Solve every (episode, robot, start) problem on its own; keep each robot's best start.
 
-    All robots of all episodes and starts are one L-BFGS-B problem whose objective is the sum of the
-    logarithms of their costs: the minimiser of each robot's cost is the same, and no robot's gradient
-    (a far-off random start's, say) swamps the others'. The torques are optimised coarse to fine:
-    first held over ``pieces[0]`` physics steps, then, from that solution, over ``pieces[1]``, ... —
-    on the finest grid alone, L-BFGS-B creeps (an early torque moves every later position, so the
-    problem is badly conditioned).
+    The robots' errors do not depend on one another's torques, so each (episode, robot) is an independent
+    problem, solved from every start by :func:`solve` — in ``workers`` processes.
 
-    :param pieces: physics steps per constant-torque piece, coarse to fine (the last is the grid of the
-        result; 1 = every physics step).
-    :param max_iter: L-BFGS-B iterations per stage.
     :param horizon_steps: optimise the torques and the cost of the first ``H`` steps only (default: all).
     :returns: the kept torques ``(E, H, N, 2)``, the model's cost ``(E, N, S)`` of every start after
-        optimisation, and the start names (the order of the last axis).
+        optimisation, the start names (the order of the last axis) and one convergence record per problem.
     """
-    import torch
-    from scipy.optimize import minimize
-
     names = list(problems[0].starts)
     if any(list(pr.starts) != names for pr in problems):  # a law that failed on one episode: drop it everywhere
         names = [s for s in names if all(s in pr.starts for pr in problems)]
     e_count, steps, n = len(problems), problems[0].desired.shape[0] - 1, problems[0].state0.shape[0]
     steps = steps if horizon_steps is None else min(steps, int(horizon_steps))
-    s_count = len(names)
-    # problems flattened as (episode, start, robot) -> P = E * S * N robots
-    state0 = torch.tensor(np.stack([np.tile(pr.state0, (s_count, 1)) for pr in problems]).reshape(-1, 5))
-    accel = torch.tensor(np.stack([np.tile(pr.accel, (s_count, 1)) for pr in problems]).reshape(-1, 2))
-    desired = torch.tensor(
-        np.stack([np.tile(pr.desired[1 : steps + 1], (1, s_count, 1)) for pr in problems], axis=1).reshape(steps, -1, 2)
-    )
-    x = np.stack([np.concatenate([pr.starts[s][:steps] for s in names], axis=1) for pr in problems], axis=1)
-    x = x.reshape(steps, -1, 2)
-    for per in pieces:
-        k = -(-steps // per)
-        coarse = np.stack([x[i * per : (i + 1) * per].mean(axis=0) for i in range(k)])  # (K, P, 2)
+    jobs = [(e, i, s, pr.state0[i], pr.accel[i], pr.desired[1 : steps + 1, i], pr.starts[s][:steps, i], dt,
+             tuple(pieces), tol) for e, pr in enumerate(problems) for i in range(n) for s in names]  # fmt: skip
+    u_all = np.zeros((e_count, len(names), steps, n, 2))
+    cost = np.zeros((e_count, n, len(names)))
+    records: list[dict[str, Any]] = []
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
 
-        def fun(z: np.ndarray, per: int = per, k: int = k) -> tuple[float, np.ndarray]:
-            u = torch.tensor(z.reshape(k, -1, 2), requires_grad=True)
-            full = torch.repeat_interleave(u, per, dim=0)[:steps]
-            cost = ((desired - model_positions(full, state0, accel, dt)) ** 2).sum(dim=(0, 2))
-            obj = torch.log(cost + 1e-12).sum()
-            obj.backward()
-            return float(obj.detach()), u.grad.numpy().reshape(-1)  # type: ignore[union-attr]
+        bar = tqdm(total=len(jobs), desc="problems (episode, robot, start)", unit="problem")
+    if workers > 1:
+        import multiprocessing as mp
 
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=max_iter, desc=f"L-BFGS-B, {per * dt * 1000:g} ms pieces", unit="it")
-        res = minimize(fun, coarse.reshape(-1), jac=True, method="L-BFGS-B", bounds=[(-1.0, 1.0)] * coarse.size,
-                       callback=(lambda _, b=bar: b.update(1)) if bar is not None else None,
-                       options={"maxiter": max_iter, "maxfun": 3 * max_iter})  # fmt: skip
+        pool = mp.get_context("spawn").Pool(workers)
+        results = pool.imap_unordered(_solve_job, jobs)
+    else:
+        pool, results = None, map(_solve_job, jobs)
+    try:
+        for e, i, name, u, stages in results:
+            s = names.index(name)
+            u_all[e, s, :, i] = u
+            cost[e, i, s] = stages[-1].cost
+            records.append({"seed": problems[e].seed, "robot": i, "start": name,
+                            "stages": [st.as_dict() for st in stages]})  # fmt: skip
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
         if bar is not None:
             bar.close()
-        x = np.repeat(res.x.reshape(k, -1, 2), per, axis=0)[:steps]
-    u = torch.tensor(x)
-    with torch.no_grad():
-        cost = ((desired - model_positions(u, state0, accel, dt)) ** 2).sum(dim=(0, 2)).numpy()
-    cost = cost.reshape(e_count, s_count, n)
-    best = cost.argmin(axis=1)  # (E, N)
-    u_all = x.reshape(steps, e_count, s_count, n, 2)
-    kept = np.stack([u_all[:, e, best[e], np.arange(n)] for e in range(e_count)])  # (E, T, N, 2)
-    return kept, cost.transpose(0, 2, 1), names
+    records.sort(key=lambda r: (r["seed"], r["robot"], names.index(r["start"])))
+    best = cost.argmin(axis=2)  # (E, N)
+    kept = np.stack([u_all[e, best[e], :, np.arange(n)].transpose(1, 0, 2) for e in range(e_count)])
+    return kept, cost, names, records
+
+
+def convergence_summary(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """How the problems' last stages stopped: counts per status, and the iterations and projected gradients."""
+    last = [r["stages"][-1] for r in records]
+    its = np.array([s["iterations"] for s in last])
+    pg = np.array([s["projected_gradient"] for s in last])
+    messages: dict[str, int] = {}
+    for s in last:
+        messages[s["message"]] = messages.get(s["message"], 0) + 1
+    return {"problems": len(last), "stopped_by": messages,
+            "iterations": {"median": float(np.median(its)), "max": int(its.max())},
+            "projected_gradient": {"median": float(np.median(pg)), "max": float(pg.max())}}  # fmt: skip
 
 
 class OpenLoopThenLaw:
@@ -258,9 +431,15 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--random-starts", type=int, default=1, help="starts of random torques (0.1 s pieces)")
     p.add_argument("--split", default="validation", choices=("validation", "test"), help="episodes of this split")
     p.add_argument("--episodes", type=int, default=4, help="the first K episodes of the split")
-    p.add_argument("--max-iter", type=int, default=2000, help="L-BFGS-B iterations per stage")
+    p.add_argument("--max-iter", type=int, default=Tolerance.max_iter, help="iteration cap per stage of each problem")
+    p.add_argument("--ftol", type=float, default=Tolerance.ftol,
+                   help="stop a stage when an iteration lowers the cost by less than this fraction")  # fmt: skip
+    p.add_argument(
+        "--gtol", type=float, default=Tolerance.gtol, help="stop a stage when the projected gradient is below this"
+    )
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes solving problems in parallel")
     p.add_argument("--pieces", type=int, nargs="+", default=[5, 1],
-                   help="physics steps per constant-torque piece, coarse to fine, one L-BFGS-B stage each")  # fmt: skip
+                   help="physics steps per constant-torque piece, coarse to fine, one stage each")  # fmt: skip
     p.add_argument("--horizon", type=float, default=3.0,
                    help="seconds whose torques and errors are optimised (0: the whole episode)")  # fmt: skip
     p.add_argument("--switch", type=float, default=2.5,
@@ -274,22 +453,30 @@ def main(argv: list[str] | None = None) -> None:
         _check_config(task.reference_config())
     except ValueError as exc:
         p.error(str(exc))
-    if args.episodes < 1 or args.max_iter < 1 or args.random_starts < 0 or min(args.pieces) < 1:
-        p.error("--episodes, --max-iter and --pieces must be >= 1, --random-starts >= 0")
+    if args.episodes < 1 or args.workers < 1 or args.random_starts < 0 or min(args.pieces) < 1:
+        p.error("--episodes, --workers and --pieces must be >= 1, --random-starts >= 0")
+    try:
+        tol = Tolerance(gtol=args.gtol, ftol=args.ftol, max_iter=args.max_iter)
+    except ValueError as exc:
+        p.error(str(exc))
     if not (args.horizon >= 0 and args.switch >= 0 and (args.horizon == 0 or args.switch <= args.horizon)):
         p.error(f"need 0 <= --switch <= --horizon (or --horizon 0), got {args.switch} and {args.horizon}")
     try:
         import scipy  # noqa: F401
-        import torch  # noqa: F401
     except ImportError:
-        p.error("the exact oracle needs torch and scipy: pip install -e '.[ray]'")
+        p.error("the exact oracle needs scipy: pip install -e '.[all]'")
+    if args.json:
+        try:
+            check_output_file("--json", args.json)
+        except ValueError as exc:
+            p.error(str(exc))
     t0 = time.time()
     pairs = task.episodes(args.split, reference=True)[: args.episodes]
     problems = [episode_problem(cfg, seed, tuple(args.starts), args.random_starts) for cfg, seed in pairs]
     dt = pairs[0][0].dt
     horizon = None if args.horizon == 0 else round(args.horizon / dt)
     switch = horizon if horizon is None else round(args.switch / dt)
-    kept, cost, names = optimise(problems, dt, args.max_iter, tuple(args.pieces), horizon)
+    kept, cost, names, records = optimise(problems, dt, tol, tuple(args.pieces), horizon, args.workers)
     rows = []
     _, law_pairs = task_episodes(task, args.law, args.split, args.episodes)  # the law as the leaderboard runs it
     for (cfg, seed), (law_cfg, _), u, c in zip(pairs, law_pairs, kept, cost, strict=True):
@@ -308,12 +495,16 @@ def main(argv: list[str] | None = None) -> None:
               f"RMS eps {r['law_rms_sync']:.4f} / {r['oracle_rms_sync']:.4f} m; best starts {r['best_start']}")  # fmt: skip
     law = math.sqrt(float(np.mean([r["law_rms"] ** 2 for r in rows])))
     orc = math.sqrt(float(np.mean([r["oracle_rms"] ** 2 for r in rows])))
-    summary = {"task": task.id, "law": args.law, "split": args.split, "starts": names, "max_iter": args.max_iter,
-               "pieces": list(args.pieces), "horizon_s": args.horizon, "switch_s": args.switch,
+    summary = {"task": task.id, "law": args.law, "split": args.split, "starts": names,
+               "tolerance": {"ftol": tol.ftol, "gtol": tol.gtol, "max_iter": tol.max_iter}, "pieces": list(args.pieces), "horizon_s": args.horizon, "switch_s": args.switch,
                "episodes": rows, "law_rms": law, "oracle_rms": orc, "ratio": orc / law,
-               "seconds": round(time.time() - t0, 1)}  # fmt: skip
+               "convergence": convergence_summary(records), "seconds": round(time.time() - t0, 1),
+               "problems": records}  # fmt: skip
     print(f"{task.id}, {len(rows)} episodes: {args.law} {law:.4f} m, oracle {orc:.4f} m, ratio {orc / law:.3f} "
           f"({summary['seconds']} s)")  # fmt: skip
+    conv = summary["convergence"]
+    print(f"{conv['problems']} problems stopped by {conv['stopped_by']}; iterations median {conv['iterations']['median']:g}, "
+          f"max {conv['iterations']['max']}; projected gradient max {conv['projected_gradient']['max']:.2e}")  # fmt: skip
     if args.json:
         with open(args.json, "w") as f:
             json.dump(summary, f, indent=2)
