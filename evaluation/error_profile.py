@@ -8,7 +8,7 @@ it the start-up, or an offset that stays? Policies run exactly as in :func:`eval
 (the same episodes, the torque laws on the task's 5 ms reference).
 
     python -m evaluation.error_profile --task paper-vel-50ms-v0 --policy uncoupled-cascade-scheduled \
-        models/ippo_paper_vel/model.zip --split validation --figure error_profile.png
+        models/mappo_mirror_shaped_paper_vel/policy.mappo --split validation --figure error_profile.png
 """
 
 from __future__ import annotations

@@ -13,8 +13,8 @@
 * ``summary.md`` — the same as a Markdown table, mean ± 95% half-width over seeds;
 * ``fig2_trajectories_<scenario>_<policy>.png`` and ``fig3_errors_<scenario>_<policy>.png`` (seed
   of the first episode), and with ``--video`` ``episode_<scenario>_<policy>.gif``. ``<policy>`` is the
-  policy's name, or for a model file ``<folder>_<stem>`` (``models/ppo_residual_mismatch/model.zip`` ->
-  ``ppo_residual_mismatch_model``, see :func:`figure_tag`); with ``--torque-limit`` ``_tau<τ_max>`` follows.
+  policy's name, or for a model file ``<folder>_<stem>`` (``runs/ppo_residual_mismatch_s0/model.zip`` ->
+  ``ppo_residual_mismatch_s0_model``, see :func:`figure_tag`); with ``--torque-limit`` ``_tau<τ_max>`` follows.
 
 The script runs on the core install. Figures need the ``viz`` extra (matplotlib, pillow): without
 matplotlib they are skipped with a message naming the extra (``--video`` without pillow is an error);

@@ -11,7 +11,8 @@ pytest.importorskip("stable_baselines3")
 import training.experiment as experiment  # noqa: E402
 from evaluation.rollout import run_episodes as real_run_episodes  # noqa: E402
 
-SHIPPED = Path(__file__).resolve().parents[1] / "models" / "ppo_residual_mismatch"
+#: a shipped residual model, copied in as the experiment's trained run
+SHIPPED = Path(__file__).resolve().parents[1] / "models" / "residual_annealed_over_cascade_noisy_5ms"
 VAL, TEST = [3_000_000, 3_000_001], [2_000_000, 2_000_001, 2_000_002]
 
 
@@ -19,6 +20,8 @@ VAL, TEST = [3_000_000, 3_000_001], [2_000_000, 2_000_001, 2_000_002]
 def experiment_dir(tmp_path):
     run = tmp_path / "exp" / "ppo_residual_mismatch_s0"
     shutil.copytree(SHIPPED, run)
+    # the shipped record is the leaderboard's; a direct training run's summary.json is what the experiment reads
+    (run / "summary.json").write_text(json.dumps({"timesteps": 1000, "wall_s": 1.0}))
     (run / "checkpoints").mkdir()
     shutil.copyfile(run / "model.zip", run / "checkpoints" / "model_1000.zip")
     shutil.copyfile(run / "obs_rms.npz", run / "checkpoints" / "obs_rms_1000.npz")

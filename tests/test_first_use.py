@@ -59,9 +59,7 @@ def test_the_leaderboard_names_the_ray_extra_before_any_work(tmp_path):
 
 
 def test_model_files_without_their_extra_are_refused_before_the_first_episode(tmp_path):
-    model = ROOT / "models" / "ppo_residual_mismatch" / "model.zip"
-    if not model.is_file():
-        model = next(ROOT.glob("models/*/model.zip"))
+    model = ROOT / "models" / "residual_annealed_over_cascade_noisy_5ms" / "model.zip"
     code = BLOCK.format(mods=["stable_baselines3"]) + (
         "from evaluation.evaluate import main\n"
         f"sys.exit(main(['--policy', {str(model)!r}, '--out', 'res', '--no-progress', '--no-figures']))")  # fmt: skip

@@ -156,13 +156,13 @@ def test_cli_rejects_bad_values(flags, message, capsys):
 
 
 def test_shipped_seed0_policy_loads_and_tracks():
-    """The shipped seed-0 policy (docs/mappo.md) loads and evaluates; an untrained actor is metres off."""
+    """A shipped MAPPO policy (models/README.md) loads and evaluates; an untrained actor is metres off."""
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "models" / "mappo_paper" / "policy_s0.mappo"
+    path = Path(__file__).resolve().parents[1] / "models" / "mappo_mirror_shaped_paper_vel" / "policy.mappo"
     res = evaluate_on_task(TASK, str(path), "validation", max_episodes=2)
     assert len(res["episodes"]) == 2
-    assert res["summary"]["rms_position_error"]["mean"] < 0.2  # docs: 0.073 m over the 16 validation episodes
+    assert res["summary"]["rms_position_error"]["mean"] < 0.2  # models/README.md: 0.0416 m over the 16 validation episodes
 
 
 def test_mappo_is_a_learner_of_the_leaderboard(tmp_path):

@@ -132,7 +132,7 @@ def test_bad_policies_and_outputs_are_refused_before_any_episode(tmp_path, monke
     afile = tmp_path / "afile"
     afile.write_text("x")
     cases = [
-        (["--policy", str(real.parent.parent / "ppo_residual_mismatch")], "is a folder, not a policy: pass the model file"),
+        (["--policy", str(real.parent)], "is a folder, not a policy: pass the model file"),
         (["--policy", str(garbage)], "is not a model file: expected the policy.mappo"),
         (["--policy", str(truncated)], "is not a model file"),
         (["--policy", "syncronous"], "did you mean synchronous"),

@@ -310,7 +310,7 @@ def _page(name: str) -> str:
 def test_the_readme_has_commands_and_marks_the_slow_ones():
     assert len(COMMANDS) >= 10
     texts = [c.text for c in COMMANDS]
-    for needed in ("python -m evaluation.evaluate --out results/main", "models/ppo_residual_mismatch",
+    for needed in ("python -m evaluation.evaluate --out results/main", "models/residual_annealed_over_cascade_noisy_5ms",
                    "python -m baselines.coupling_analysis", "python -m sync_formation_env"):  # fmt: skip
         assert any(needed in t for t in texts), needed
     train = [c for c in COMMANDS if "python -m training.train --scenario" in c.text]

@@ -41,37 +41,57 @@ def test_a_velocity_model_refuses_a_torque_environment(tmp_path):
         load_policy(str(run / "model.zip"), make_task("paper-torque-5ms-v0").config)
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        "ippo_paper_vel",
-        "ippo_mirror_paper_vel",
-        "ippo_mirror_paper_vel_20m",
-        "ippo_mirror_shaped_paper_vel",
-        "ippo_paper_torque",
-        "ippo_e5_paper_vel",
-        "mappo_paper_vel",
-        "mappo_mirror_paper_vel",
-        "mappo_mirror_paper_vel_20m",
-        "mappo_mirror_shaped_paper_vel",
-        "mappo_mirror_shaped_procedural",
-        "mappo_mirror_shaped_mismatch_vel",
-        "mappo_mirror_shaped_noisy_vel",
-        "mappo_mirror_shaped_slippery_vel",
-        "residual_annealed_noisy_5ms",
-        "residual_annealed_mismatch_5ms",
-        "residual_annealed_slippery_5ms",
-        "residual_annealed_over_tuned_noisy_5ms",
-        "residual_annealed_over_tuned_mismatch_5ms",
-        "residual_annealed_over_tuned_slippery_5ms",
-        "residual_annealed_over_cascade_noisy_5ms",
-        *(f"ippo_mirror_shaped_formation_vel/s{k}" for k in range(3)),
-        *(f"residual_annealed_formation_torque/s{k}" for k in range(3)),
-    ],
-)
+#: the shipped models (models/README.md): the seed-0 model of each headline row, every seed of the formation rows
+SHIPPED = [
+    "mappo_mirror_shaped_paper_vel",
+    "mappo_mirror_shaped_procedural",
+    "mappo_mirror_shaped_mismatch_vel",
+    "mappo_mirror_shaped_noisy_vel",
+    "mappo_mirror_shaped_slippery_vel",
+    "residual_annealed_over_tuned_slippery_5ms",
+    "residual_annealed_over_cascade_noisy_5ms",
+    *(f"ippo_mirror_shaped_formation_vel/s{k}" for k in range(3)),
+    *(f"residual_annealed_formation_torque/s{k}" for k in range(3)),
+]
+
+
+def _headline_rows() -> dict[str, dict]:
+    """task -> the README headline table's learner row (the best learner row of the shipped result files)."""
+    from training.headline import HEADLINE_TASKS, load_rows
+
+    rows = load_rows()
+    out = {}
+    for task in HEADLINE_TASKS:
+        learned = [r for _, r in rows if r["task"] == task and r["learner"] != "analytic"]
+        out[task] = min(learned, key=lambda r: r["ratio_to_best_analytic"])
+    return out
+
+
+def test_models_holds_exactly_the_headline_rows_models_and_lists_them():
+    """Every model folder is in SHIPPED and in models/README.md's table, and is its task's headline row: the same
+    learner over the same base law."""
+    import json
+    from pathlib import Path
+
+    models = Path(__file__).resolve().parent.parent / "models"
+    found = sorted(f.parent.relative_to(models).as_posix() for f in models.rglob("summary.json"))
+    assert found == sorted(SHIPPED)
+    readme = (models / "README.md").read_text(encoding="utf-8")
+    headline = _headline_rows()
+    for name in SHIPPED:
+        assert f"| `{name}` |" in readme, name
+        rec = json.loads((models / name / "summary.json").read_text())
+        cfg = json.loads((models / name / "config.json").read_text())
+        row = headline[rec["task"]]
+        assert rec["learner"] == row["learner"], name
+        base = cfg["base_policy"] if cfg.get("mode") == "residual" else None
+        assert base == row.get("base_policy"), (name, base, row.get("base_policy"))
+
+
+@pytest.mark.parametrize("name", SHIPPED)
 def test_a_shipped_leaderboard_model_reproduces_its_recorded_validation_error(name):
-    """``models/<name>`` is a leaderboard row's seed-0 checkpoint chosen on validation; loaded by path it must
-    give the validation RMS position error recorded when it was chosen."""
+    """``models/<name>`` is a headline row's checkpoint chosen on validation (its seed 0; each seed for the formation
+    rows); loaded by path it must give the validation score recorded when it was chosen."""
     import json
     from pathlib import Path
 
