@@ -8,19 +8,35 @@ theme:
     - navigation.sections
 nav:
   - Home: index.md
-  - Environment: environment.md
+  - Environment:
+      - "The MDP and settings": environment.md
+      - Robustness options: environment-options.md
+      - Vectorised training API: vectorised.md
   - Tasks: tasks.md
-  - Baseline: baseline.md
-  - Synchronisation study: synchronisation.md
-  - Vectorised training API: vectorised.md
+  - Baseline:
+      - The synchronous controller: baseline.md
+      - How the law is realised: baseline-design.md
+      - Every realisation and gain preset: baseline-realisations.md
+      - The default law on every preset: baseline-presets.md
+      - "The large preset": baseline-large.md
+  - Leaderboard:
+      - Table, protocol, reproduction: leaderboard.md
+      - Findings and the final split: leaderboard-findings.md
+      - Formation under disturbance: formation.md
+      - Submit your own policy: submit.md
+  - Learners:
+      - Learners and grids: learners.md
+      - Training on a task: rl.md
+      - MAPPO: mappo.md
+      - Grids and sweeps on Ray: ray.md
+  - Studies:
+      - Synchronisation: synchronisation.md
+      - "Synchronisation: the cascade laws": synchronisation-cascade.md
+      - "Synchronisation: the analysis": synchronisation-analysis.md
+      - The oracle: oracle.md
+      - The termination trap: tasks-termination.md
+      - The residual experiment: residual-experiment.md
   - Performance: performance.md
-  - Reinforcement learning: rl.md
-  - Leaderboard: leaderboard.md
-  - Learners and grids: learners.md
-  - Formation under disturbance: formation.md
-  - "Study: the oracle": oracle.md
-  - Submit your own policy: submit.md
-  - MAPPO: mappo.md
   - Command-line scripts: cli.md
   - Development: development.md
   - API reference: api.md
@@ -39,7 +55,7 @@ nav:
       - "Residual experiment (b), held 10 steps": results/residual_experiment_hold10.md
       - "Residual experiment (c), held 10 steps, 20 M": results/residual_experiment_hold10_20M.md
       - "Re-run of (b) through Tune": results/residual_experiment_hold10_tune_rerun.md
-      - Shipped model on unseen seeds: results/shipped_model_unseen_seeds.md
+      - "Residual model (c) on unseen seeds": results/shipped_model_unseen_seeds.md
       - Synchronisation study summary: results/sync_study/summary.md
       - "Synchronisation study: neighbour weight, own gain held": results/sync_study_neighbour_weight/summary.md
 markdown_extensions:

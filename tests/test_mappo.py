@@ -162,7 +162,7 @@ def test_shipped_seed0_policy_loads_and_tracks():
     path = Path(__file__).resolve().parents[1] / "models" / "mappo_mirror_shaped_paper_vel" / "policy.mappo"
     res = evaluate_on_task(TASK, str(path), "validation", max_episodes=2)
     assert len(res["episodes"]) == 2
-    assert res["summary"]["rms_position_error"]["mean"] < 0.2  # models/README.md: 0.0416 m over the 16 validation episodes
+    assert res["summary"]["rms_position_error"]["mean"] < 0.2  # models/README.md: 0.0416 m on 16 validation episodes
 
 
 def test_mappo_is_a_learner_of_the_leaderboard(tmp_path):

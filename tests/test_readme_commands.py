@@ -23,7 +23,8 @@ The temporary folder holds links to the checkout's data folders (``models``, ``d
 README and the pages resolve as from a clone; the project's code is imported from the checkout (``PYTHONPATH``).
 
 Not scanned (:data:`NOT_SCANNED`): ``docs/tasks.md``, ``docs/leaderboard.md``, ``docs/mappo.md`` and
-``docs/synchronisation.md``, pages written for their own subject whose commands are long runs (MAPPO
+``docs/synchronisation.md`` with its evidence pages ``docs/synchronisation-cascade.md`` and
+``docs/synchronisation-analysis.md``, pages written for their own subject whose commands are long runs (MAPPO
 trainings, the synchronisation study and its sweeps, minutes each) documented with their cost, and the
 generated tables under ``docs/results/``; their subjects have their own tests (``test_tasks.py``,
 ``test_leaderboard.py``, ``test_mappo.py``, ``test_sync_study.py``).
@@ -46,7 +47,14 @@ from sync_formation_env import INFO_KEYS
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 #: pages that are not scanned for commands (see the module docstring)
-NOT_SCANNED = ("docs/tasks.md", "docs/leaderboard.md", "docs/mappo.md", "docs/synchronisation.md")
+NOT_SCANNED = (
+    "docs/tasks.md",
+    "docs/leaderboard.md",
+    "docs/mappo.md",
+    "docs/synchronisation.md",
+    "docs/synchronisation-cascade.md",
+    "docs/synchronisation-analysis.md",
+)
 #: the files whose code blocks are run, the README first
 PAGES = (
     README,
