@@ -34,6 +34,7 @@ nav:
       - "Synchronisation: the cascade laws": synchronisation-cascade.md
       - "Synchronisation: the analysis": synchronisation-analysis.md
       - The oracle: oracle.md
+      - The error profile: error-profile.md
       - The termination trap: tasks-termination.md
       - The residual experiment: residual-experiment.md
   - Performance: performance.md
