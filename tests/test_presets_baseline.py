@@ -3,7 +3,7 @@
 Where the baseline keeps every robot within the termination bound (``max_position_error``, 10 m),
 the preset is run as it is. On ``large`` it does not: the default controller loses that preset (a
 robot next to an axis of the 32-robot ring, |c_i| up to 20, leaves the 10 m bound at t ≈ 11 s; see
-``docs/baseline.md``). That is asserted as a fact, and the preset is then run with the bound
+``docs/baseline-large.md``). That is asserted as a fact, and the preset is then run with the bound
 disabled to check that the closed loop still reaches the horizon with every value finite.
 """
 
@@ -15,7 +15,7 @@ import pytest
 from baselines import make_policy
 from sync_formation_env import Engine, make_config, scenario_names
 
-#: presets on which the default baseline leaves the 10 m bound (documented in docs/baseline.md)
+#: presets on which the default baseline leaves the 10 m bound (documented in docs/baseline-large.md)
 BASELINE_LOSES = ("large",)
 
 
