@@ -57,6 +57,27 @@ def test_aggregate_marks_the_best_analytic_law_and_averages_over_training_seeds(
     step = me["ippo"]["run_1"]["step_0"]
     assert step["step_count"] == 200 and len(step["neg_rms_position_error"]) == 4
     assert me["ippo"]["run_0"]["absolute_metrics"]["neg_rms_position_error"][0] == pytest.approx(-0.09)
+    # the per-seed scores behind the mean, and their median and IQM against the best law
+    assert by["ippo"]["seed_scores"] == pytest.approx([0.0915, 0.1115])
+    assert by["ippo"]["seed_statistics"]["median"]["ratio"] == pytest.approx(0.1015 / 0.1015)
+
+
+def test_seed_statistics_give_the_median_and_iqm_with_bootstrap_intervals_over_seeds():
+    from training.leaderboard_report import iqm, seed_statistics
+
+    assert iqm([1.0, 2.0, 3.0, 4.0, 100.0]) == pytest.approx(3.0)  # one value cut at each end of five
+    assert iqm([1.0, 2.0, 9.0]) == pytest.approx(4.0)  # fewer than four: the mean
+    scores = [0.042, 0.067, 0.043, 0.0435, 0.044]  # one failing seed of five
+    st = seed_statistics(scores, 0.0457)
+    assert st["n_seeds"] == 5
+    assert st["median"]["ratio"] == pytest.approx(0.0435 / 0.0457)
+    assert st["mean"]["ratio"] > st["iqm"]["ratio"] > st["median"]["ratio"] * 0.99  # the failed seed pulls the mean
+    for k in ("mean", "median", "iqm"):
+        lo, hi = st[k]["ci95"]
+        assert min(scores) / 0.0457 <= lo <= st[k]["ratio"] <= hi <= max(scores) / 0.0457
+    assert seed_statistics(scores, 0.0457) == st  # a fixed generator: the table is reproducible
+    with pytest.raises(ValueError, match="finite"):
+        seed_statistics([0.1, float("nan")], 0.1)
 
 
 def test_cells_are_validated():

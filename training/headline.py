@@ -5,20 +5,34 @@
 One row per task: the task's best analytic law (chosen on validation) and the best learner row of the
 leaderboard files for that task, the ratio on the task's ranking metric, the RMS ε and RMS e ratios beside it
 (from the first event on where the task ranks on the formation cost, over the episode elsewhere),
-and how many learner variants have been scored on that task's test split across all the files (a best-of-nine
-row is not a fresh result).
+the median over training seeds with its 95 % bootstrap interval (:func:`seed_stats`; a mean over five seeds with
+one failed run reads differently from its median), and how many learner variants have been scored on that task's
+test split across all the files (a best-of-nine row is not a fresh result).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RESULTS", "MODELS", "HEADLINE_TASKS", "load_rows", "headline_table", "current_table", "models_table",
-           "formation_table", "main"]
+import numpy as np
+
+__all__ = [
+    "RESULTS",
+    "MODELS",
+    "HEADLINE_TASKS",
+    "load_rows",
+    "headline_table",
+    "current_table",
+    "models_table",
+    "formation_table",
+    "seed_stats",
+    "main",
+]
 
 #: the results folder of a checkout
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
@@ -67,8 +81,9 @@ def _ratio(row: dict[str, Any], best: dict[str, Any], key: str) -> float:
 def headline_table(results: Path = RESULTS) -> str:
     """The Markdown table (module docstring)."""
     rows = load_rows(results)
-    lines = ["| task | ranked on | best analytic law (test) | best learner (seeds) | × best | ε × best | e × best | "
-             "learner variants in the shipped results |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = ["| task | ranked on | best analytic law (test) | best learner (seeds) | × best (mean) | median × best "
+             "[95 % CI] | ε × best | e × best | learner variants in the shipped results |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for task, page in HEADLINE_TASKS.items():
         mine = [(f, r) for f, r in rows if r["task"] == task]
         learned = [(f, r) for f, r in mine if r["learner"] != "analytic"]
@@ -83,10 +98,42 @@ def headline_table(results: Path = RESULTS) -> str:
         lines.append(
             f"| `{task}` | {shown} | `{law['policy']}` {law[metric]:.4f} m | [{best_row['policy']}]({page}) "
             f"({best_row['n_seeds']}, {steps}) | **{best_row['ratio_to_best_analytic']:.2f}** | "
+            f"{_interval(seed_stats(results, f, best_row, law), 'median')} | "
             f"{_ratio(best_row, law, _key('rms_sync_error', metric)):.2f} | "
             f"{_ratio(best_row, law, _key('rms_position_error', metric)):.2f} | {variants} |"
         )
     return "\n".join(lines)
+
+
+def seed_stats(results: Path, file: str, row: dict[str, Any], law: dict[str, Any]) -> dict[str, Any] | None:
+    """Mean, median and IQM over a learned row's training seeds as ratios to its best law, with bootstrap intervals
+    (:func:`training.leaderboard_report.seed_statistics`): from the row's ``seed_scores`` where it has them, else
+    from the per-seed test episodes of the ``marl_eval.json`` beside its file (rows ranked on RMS e)."""
+    from .leaderboard_report import seed_statistics
+
+    metric = row.get("ranking_metric", "rms_position_error")
+    if row["learner"] == "analytic" or row["n_seeds"] < 2:
+        return None
+    scores = row.get("seed_scores")
+    if scores is None and metric == "rms_position_error":
+        raw = _marl_eval(results / Path(file).parent / "marl_eval.json")
+        runs = raw.get(row["task"], {}).get(row["policy"], {})
+        scores = [-float(np.mean(r["absolute_metrics"]["neg_rms_position_error"])) for r in runs.values()]
+        if len(scores) != row["n_seeds"] or not np.isclose(np.mean(scores), row[metric]):
+            raise ValueError(f"{file}: {row['policy']}'s per-seed scores in marl_eval.json do not match its row")
+    return seed_statistics(scores, law[metric]) if scores else None
+
+
+@functools.lru_cache(maxsize=32)
+def _marl_eval(path: Path) -> dict[str, Any]:
+    return json.loads(path.read_text())["sync_formation"] if path.is_file() else {}
+
+
+def _interval(stats: dict[str, Any] | None, key: str) -> str:
+    if stats is None:
+        return "–"
+    lo, hi = stats[key]["ci95"]
+    return f"{stats[key]['ratio']:.2f} [{lo:.2f}, {hi:.2f}]"
 
 
 def current_table(results: Path = RESULTS) -> str:
@@ -100,8 +147,11 @@ def current_table(results: Path = RESULTS) -> str:
             continue
         if key not in keep or r["n_seeds"] > keep[key][1]["n_seeds"]:
             keep[key] = (f, r)
-    lines = ["| task | policy | seeds | robot-steps | RMS e [m] | RMS ε [m] | ranked on | × best | ε × best | file |",  # noqa: E501
-             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = ["| task | policy | seeds | robot-steps | RMS e [m] | RMS ε [m] | ranked on | × best (mean) | median × best "
+             "[95 % CI] | IQM × best [95 % CI] | ε × best | variants on this test split | file |",
+             "|" + "---|" * 13]  # fmt: skip
+    variants = {t: len({r["policy"] for _, r in every if r["task"] == t and r["learner"] != "analytic"})
+                for t in {r["task"] for _, r in every}}  # fmt: skip
     tasks = list(dict.fromkeys(k[0] for k in keep))
     for task in tasks:
         rows = sorted((v for k, v in keep.items() if k[0] == task),
@@ -110,11 +160,13 @@ def current_table(results: Path = RESULTS) -> str:
             law = next(x for g, x in every if g == f and x["task"] == task and x["policy"] == r["best_analytic"])
             metric = r.get("ranking_metric", "rms_position_error")
             name = f"{r['policy']} (best law)" if r["learner"] == "analytic" else r["policy"]
+            stats = seed_stats(results, f, r, law)
             lines.append(
                 f"| `{task}` | {name} | {r['n_seeds']} | {_steps(r)} | {r['rms_position_error']:.4f} | "
                 f"{r['rms_sync_error']:.4f} | {'J' if metric == 'formation_cost' else 'RMS e'} | "
-                f"{r['ratio_to_best_analytic']:.2f} | {_ratio(r, law, _key('rms_sync_error', metric)):.2f} | "
-                f"[{f}](results/{f.replace('.json', '.md')}) |"
+                f"{r['ratio_to_best_analytic']:.2f} | {_interval(stats, 'median')} | {_interval(stats, 'iqm')} | "
+                f"{_ratio(r, law, _key('rms_sync_error', metric)):.2f} | "
+                f"{'–' if r['learner'] == 'analytic' else variants[task]} | [{f}](results/{f.replace('.json', '.md')}) |"
             )
     return "\n".join(lines)
 
@@ -158,7 +210,9 @@ def models_table(models: Path = MODELS) -> str:
         if "task" not in rec or "learner" not in rec:
             continue
         metric = rec.get("ranking_metric", "rms_position_error")
-        by = dict(map(tuple, rec.get("validation_by_checkpoint", rec.get("validation_rms_position_error_by_checkpoint", []))))
+        by = dict(
+            map(tuple, rec.get("validation_by_checkpoint", rec.get("validation_rms_position_error_by_checkpoint", [])))
+        )
         kept = rec.get("kept_checkpoint_robot_steps")
         val = f"{'J' if metric == 'formation_cost' else 'RMS e'} {by[kept]:.4f} m" if kept in by else "–"
         test = rec.get("test", {})
