@@ -144,3 +144,12 @@ def test_the_command_line_writes_its_result(tmp_path):
     assert sum(d["convergence"]["stopped_by"].values()) == 8
     r = d["episodes"][0]
     assert 0 < r["oracle_rms"] and r["ratio"] == pytest.approx(r["oracle_rms"] / r["law_rms"])
+    pytest.importorskip("matplotlib")
+    from evaluation import oracle_figure
+
+    grid, excess = oracle_figure.excess_curves(d)
+    assert excess.shape == (8, grid.size) and np.all(excess >= 0) and np.all(excess[:, -1] == 0)  # 0 at the stop
+    assert oracle_figure.main([str(out), "--out", str(tmp_path / "c.png")]) == 0 and (tmp_path / "c.png").stat().st_size
+    (tmp_path / "old.json").write_text(json.dumps({"task": "x", "episodes": []}))
+    with pytest.raises(SystemExit):
+        oracle_figure.main([str(tmp_path / "old.json")])
