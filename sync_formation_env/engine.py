@@ -10,6 +10,10 @@ Domain randomisation (:mod:`randomisation`) redraws the robots' parameters at re
 robustness options (:mod:`actuators`, :mod:`disturbances`, :mod:`slip`, :mod:`sensing`) are plug-ins
 (:mod:`sync_formation_env.options`): the engine loops over the hooks of the enabled ones and names none
 of them; with all of them off it takes the plain path, as fast as without the interface.
+
+Small batches (``B·N <=`` :data:`~sync_formation_env.fastpath.FAST_PATH_MAX_ROBOTS`, e.g. one PettingZoo
+environment) take the small-batch fast path (:mod:`~sync_formation_env.fastpath`): the same numbers bit
+for bit in fewer, fused numpy calls. The engine chooses it; larger batches use the reference kernels.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import dynamics
+from . import dynamics, fastpath
 from .config import EnvConfig, is_normalised
 from .errors import FormationErrors, compute_errors
 from .formation import FormationTargets, evaluate_formation
@@ -108,6 +112,10 @@ class Engine:
 
     :param config: the environment settings (shared by all ``B`` environments).
     :param batch_size: ``B`` (>= 1).
+    :param fast_path: ``None`` (default): the engine takes the small-batch fast path
+        (:mod:`~sync_formation_env.fastpath`) when ``B·N <=`` :data:`~sync_formation_env.fastpath.FAST_PATH_MAX_ROBOTS`;
+        ``False``: always the reference kernels; ``True``: the fast path at any ``B`` (both give the same
+        numbers bit for bit; the choice is only speed, and is for tests and measurements).
 
     Arrays kept per environment (batch axis first): ``robot_state`` ``(B, N, 5)``, ``params`` (the
     actual, possibly randomised, robot parameters, each ``(B, N)``), ``param_factors`` (the drawn
@@ -117,9 +125,11 @@ class Engine:
     :class:`~sync_formation_env.options.EngineOption` of each robustness option, in config field order.
     """
 
-    def __init__(self, config: EnvConfig, batch_size: int = 1) -> None:
+    def __init__(self, config: EnvConfig, batch_size: int = 1, *, fast_path: bool | None = None) -> None:
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        if fast_path is not None and not isinstance(fast_path, bool):
+            raise ValueError(f"fast_path must be None (automatic), True or False, got {fast_path!r}")
         self.config = config
         self.batch_size = batch_size
         self.n_robots = config.n_robots
@@ -149,6 +159,17 @@ class Engine:
         self._physics = any(self._hooks[h] for h in PHYSICS_HOOKS)
         self._observing = any(self._hooks[h] for h in OBSERVATION_HOOKS)
         self._lateral = any(o.lateral_motion for o in self.options)
+        small = batch_size * config.n_robots <= fastpath.FAST_PATH_MAX_ROBOTS if fast_path is None else fast_path
+        #: whether this engine takes the small-batch fast path (:mod:`~sync_formation_env.fastpath`)
+        self.fast_path = small
+        self._fast_rk4 = small and config.integrator == "rk4"
+        #: the fused evaluation needs the true state to be what is observed and no lateral motion
+        self._fast_eval = small and not self._observing and not self._lateral
+        self._table = (
+            fastpath.FormationTable(config.formation, self.phi, config.control_dt)
+            if small and fastpath.tabulable(config.formation)
+            else None
+        )
 
     @property
     def measured_state(self) -> np.ndarray:
@@ -257,29 +278,36 @@ class Engine:
             raise RuntimeError("call reset() before step()")
         cfg = self.config
         command = np.clip(a, self.action_low, self.action_high) * self.action_scale
-        lagrange = None
-        with np.errstate(over="ignore", invalid="ignore"):
+        lagrange = acc = None
+        with np.errstate(over="ignore", invalid="ignore"):  # non-finite states are detected and reported
             if self._physics:
                 torque, lagrange = self._integrate_with_options(command)
             elif self._velocity:
                 state = self.robot_state
                 for _ in range(cfg.frame_skip):
                     torque = self._wheel_torque(state, command)
-                    state = dynamics.integrate(state, torque, self.params, cfg.dt, 1, cfg.integrator)  # type: ignore[arg-type]
+                    state, acc = self._integrate(state, torque, 1)
                 self.robot_state = state
             else:
                 torque = dynamics.saturate(command, cfg.torque_limit)
-                self.robot_state = dynamics.integrate(
-                    self.robot_state,
-                    torque,
-                    self.params,
-                    cfg.dt,
-                    cfg.frame_skip,
-                    cfg.integrator,  # type: ignore[arg-type]
-                )
-        self.step_count += 1
-        self._last = self._evaluate(torque, lagrange=lagrange)
+                self.robot_state, acc = self._integrate(self.robot_state, torque, cfg.frame_skip)
+            self.step_count += 1
+            self._last = self._evaluate_unchecked(torque, lagrange, None, acc)
         return self._last
+
+    def _integrate(self, state: np.ndarray, torque: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """``n_steps`` physics steps under ``torque`` (:func:`~sync_formation_env.dynamics.integrate`).
+
+        :returns: the new state and, on the fast path, the stacked accelerations ``(B, N, 2)`` of ``torque``
+            (which the Lagrange multipliers reuse); ``None`` on the reference path.
+        """
+        cfg = self.config
+        if not self._fast_rk4:
+            return dynamics.integrate(state, torque, self.params, cfg.dt, n_steps, cfg.integrator), None  # type: ignore[arg-type]
+        acc = fastpath.accelerations(torque, self.params)
+        for _ in range(n_steps):
+            state = fastpath.rk4_step(state, acc, cfg.dt)
+        return state, acc
 
     def _wheel_torque(self, state: np.ndarray, command: np.ndarray) -> np.ndarray:
         """The commanded wheel torques for one physics step: the (saturated) torque command itself, or
@@ -317,7 +345,7 @@ class Engine:
             step.time, step.torque, step.total, step.lateral_force = t0 + s * cfg.dt, torque, torque, None
             for hook in hooks["forces"]:
                 hook(step)
-            step.state = dynamics.integrate(step.state, step.total, p, cfg.dt, 1, cfg.integrator)  # type: ignore[arg-type]
+            step.state = self._integrate(step.state, step.total, 1)[0]
             for hook in hooks["after_physics"]:
                 hook(step)
         self.robot_state = step.state
@@ -388,11 +416,21 @@ class Engine:
         return obs
 
     def _evaluate_unchecked(
-        self, torque: np.ndarray, lagrange: np.ndarray | None, reset_ids: np.ndarray | None
+        self,
+        torque: np.ndarray,
+        lagrange: np.ndarray | None,
+        reset_ids: np.ndarray | None,
+        acc: np.ndarray | None = None,
     ) -> StepResult:
+        """The result of the whole batch's current state; ``acc``: the stacked accelerations of ``torque``
+        when the fast path's integrator computed them."""
         cfg = self.config
         t = self.time
-        targets = evaluate_formation(cfg.formation, self.phi, t)
+        targets = self._table.targets(self.step_count) if self._table is not None else None
+        if targets is None:
+            targets = evaluate_formation(cfg.formation, self.phi, t)
+        if self._fast_eval:
+            return self._result_fast(torque, lagrange, acc, targets, t)
         slip_u = self.lateral_velocity if self._lateral else None
         err = compute_errors(self.robot_state, targets, lateral_velocity=slip_u)
         if lagrange is None:
@@ -401,6 +439,37 @@ class Engine:
         frac = np.minimum(self.step_count / cfg.max_steps, 1.0)
         obs = self._observe(self.robot_state, targets, err, frac, reset_ids, partial=False, lateral_velocity=slip_u)
         return self._result(self.robot_state, self.step_count, slip_u, obs, err, torque, lagrange, targets, t)
+
+    def _result_fast(
+        self,
+        torque: np.ndarray,
+        lagrange: np.ndarray | None,
+        acc: np.ndarray | None,
+        targets: FormationTargets,
+        t: np.ndarray,
+    ) -> StepResult:
+        """:meth:`_evaluate_unchecked` on the fast path (:func:`~sync_formation_env.fastpath.evaluate`); a step
+        in which anything is not finite or an episode ends early goes through :meth:`_result` (same numbers)."""
+        cfg, state, steps = self.config, self.robot_state, self.step_count
+        if lagrange is None:
+            if acc is None:
+                acc = fastpath.accelerations(torque, self.params)
+            lagrange = fastpath.lagrange_multipliers(state, torque, acc, self.params)
+        frac = np.minimum(steps / cfg.max_steps, 1.0)
+        ev = fastpath.evaluate(state, targets, torque, frac, cfg)
+        clean = (
+            np.isfinite(np.add.reduce(state.reshape(-1)))
+            and np.isfinite(np.add.reduce(ev.obs.reshape(-1)))
+            and np.isfinite(np.add.reduce(ev.term_block.reshape(-1)))
+            and not np.any(ev.error_norm > cfg.max_position_error)
+        )
+        if not clean:
+            return self._result(state, steps, None, ev.obs, ev.errors, torque, lagrange, targets, t, ev.terms)
+        B = state.shape[0]
+        return StepResult(
+            ev.obs, ev.terms.total, np.zeros(B, dtype=bool), steps >= cfg.max_steps, np.zeros(B, dtype=np.int64),
+            ev.terms, torque, lagrange, targets, ev.errors, t,
+        )  # fmt: skip
 
     def _result(
         self,
@@ -413,10 +482,13 @@ class Engine:
         lagrange: np.ndarray,
         targets: FormationTargets,
         t: np.ndarray,
+        terms: RewardTerms | None = None,
     ) -> StepResult:
-        """Reward, end of episode and the clamped observation of the environments ``state`` ``(K, N, 5)`` holds."""
+        """Reward, end of episode and the clamped observation of the environments ``state`` ``(K, N, 5)`` holds
+        (``terms``: the reward terms when they are already computed)."""
         cfg = self.config
-        terms = compute_reward(err, torque, cfg.reward, cfg.max_position_error)
+        if terms is None:
+            terms = compute_reward(err, torque, cfg.reward, cfg.max_position_error)
         state_finite = _finite_per_env(state)
         if slip_u is not None:
             state_finite &= np.all(np.isfinite(slip_u), axis=1)

@@ -1,0 +1,320 @@
+"""The small-batch fast path: the engine's step for a few robots in fewer, fused numpy calls.
+
+At ``B = 1`` (one PettingZoo environment, the way every client library steps it) a step's arrays
+hold a handful of numbers, and the time goes to the fixed cost of each numpy call (about a
+microsecond), not to arithmetic. For ``B·N <=`` :data:`FAST_PATH_MAX_ROBOTS` the
+:class:`~sync_formation_env.engine.Engine` therefore takes the kernels of this module instead of
+the reference ones (:mod:`dynamics`, :mod:`formation`, :mod:`errors`, :mod:`observation`,
+:mod:`reward`), which stay the reference and the path of every larger batch:
+
+* :class:`FormationTable`: the formation is a fixed function of the step index, so its targets are
+  evaluated for blocks of :data:`FormationTable.BLOCK` future steps at once (one batched call of
+  :func:`~sync_formation_env.formation.evaluate_formation`) and a step reads its row;
+* :func:`accelerations` and :func:`rk4_step`: the wheel accelerations computed once per step (the
+  integrator and the Lagrange multipliers share them) and an RK4 step whose four stages' sines and
+  cosines are two calls;
+* :func:`evaluate`: errors, observation, Lagrange multipliers and reward of the plain engine (no
+  option that changes what is observed, no lateral motion) on stacked arrays.
+
+Every kernel performs the same floating-point operations, in the same order, on the same operands
+as the reference (only additions and multiplications of two operands are reordered, which IEEE
+arithmetic makes exact), so the results are equal bit for bit; ``tests/test_small_batch_path.py``
+checks them against the reference over random configurations.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .config import EnvConfig
+from .dynamics import OMEGA, THETA, V
+from .errors import FormationErrors
+from .formation import (
+    CircleCentre,
+    Constant,
+    ExponentialApproach,
+    FixedCentre,
+    FormationSpec,
+    FormationTargets,
+    LemniscateCentre,
+    LineCentre,
+    Sinusoid,
+    evaluate_formation,
+)
+from .observation import OBS_DIM, OBS_INDEX
+from .params import PhysicalParams
+from .reward import _FAR_DEFAULT, RewardTerms
+
+__all__ = ["FAST_PATH_MAX_ROBOTS", "FormationTable", "accelerations", "evaluate", "rk4_step", "tabulable"]
+
+#: the largest ``B·N`` (robots stepped together) for which the engine takes the fast path
+FAST_PATH_MAX_ROBOTS = 64
+
+_SCHEDULES = (Constant, ExponentialApproach, Sinusoid)
+_CENTRES = (FixedCentre, LineCentre, CircleCentre, LemniscateCentre)
+
+
+def tabulable(spec: FormationSpec) -> bool:
+    """Whether the formation's targets can be tabulated: its schedules and centre path are the built-in
+    ones, whose values at a time do not depend on the other times evaluated with it (a user-defined
+    :class:`~sync_formation_env.formation.Schedule` is evaluated step by step instead)."""
+    return all(type(s) in _SCHEDULES for s in (spec.power, spec.a, spec.b)) and type(spec.centre) in _CENTRES
+
+
+class FormationTable:
+    """The formation's targets at every control step, evaluated lazily in blocks of :attr:`BLOCK` steps.
+
+    Step ``k`` is at time ``k · control_dt`` (``Engine.time``). A block is one call of
+    :func:`~sync_formation_env.formation.evaluate_formation` on ``BLOCK`` times; the row of each time is
+    the result of evaluating it alone, bit for bit (the formation is evaluated element by element). At
+    most :attr:`MAX_BYTES` of blocks are kept (then the table starts again).
+
+    :param spec: the formation (:func:`tabulable`).
+    :param phi: the robots' parameter angles ``(N,)``.
+    :param control_dt: the control step [s].
+    """
+
+    BLOCK = 64
+    MAX_BYTES = 4 << 20
+
+    def __init__(self, spec: FormationSpec, phi: np.ndarray, control_dt: float) -> None:
+        if not tabulable(spec):
+            raise ValueError("FormationTable needs built-in schedules and centre paths (see tabulable())")
+        self.spec, self.phi, self.control_dt = spec, np.asarray(phi, dtype=float), float(control_dt)
+        self.n_robots = self.phi.shape[0]
+        row_bytes = 8 * (12 * self.n_robots + 6)
+        self._max_blocks = max(1, self.MAX_BYTES // (row_bytes * self.BLOCK))
+        #: block index -> (per-robot rows ``(BLOCK, N, 12)``: q, q̇, q̈, c, ċ, c̈; per-environment rows
+        #: ``(BLOCK, 6)``: centre, m, ṁ, axes)
+        self._blocks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _block(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        hit = self._blocks.get(index)
+        if hit is None:
+            steps = np.arange(index * self.BLOCK, (index + 1) * self.BLOCK, dtype=np.int64)
+            tg = evaluate_formation(self.spec, self.phi, steps * self.control_dt)
+            robot = np.concatenate([tg.q, tg.q_dot, tg.q_ddot, tg.c, tg.c_dot, tg.c_ddot], axis=-1)
+            env = np.concatenate([tg.centre, tg.power[:, None], tg.power_dot[:, None], tg.axes], axis=-1)
+            robot.flags.writeable = env.flags.writeable = False
+            if len(self._blocks) >= self._max_blocks:
+                self._blocks.clear()
+            hit = self._blocks[index] = (robot, env)
+        return hit
+
+    def targets(self, steps: np.ndarray) -> FormationTargets | None:
+        """The targets at control steps ``steps`` ``(B,)``: fresh arrays (views of one copy of the rows);
+        ``None`` when the steps lie in different blocks (the caller evaluates the formation instead)."""
+        B = steps.shape[0]
+        first = int(steps[0])
+        index, row = divmod(first, self.BLOCK)
+        robot, env = self._block(index)
+        if B == 1:
+            r, g = robot[row : row + 1].copy(), env[row : row + 1].copy()
+        else:
+            local = steps - index * self.BLOCK
+            if local.min() < 0 or local.max() >= self.BLOCK:
+                return None
+            r, g = robot[local], env[local]
+        return FormationTargets(
+            r[..., 0:2], r[..., 2:4], r[..., 4:6], r[..., 6:8], r[..., 8:10], r[..., 10:12],
+            g[:, 0:2], g[:, 2], g[:, 3], g[:, 4:6],
+        )  # fmt: skip
+
+
+# --- physics ---------------------------------------------------------------------------------------
+def accelerations(torque: np.ndarray, p: PhysicalParams) -> np.ndarray:
+    """``(v̇, ω̇)`` stacked ``(B, N, 2)``: :func:`~sync_formation_env.dynamics.accelerations`, bit for bit."""
+    out = np.empty(torque.shape)
+    tau_r, tau_l = torque[..., 0], torque[..., 1]
+    np.add(tau_r, tau_l, out=out[..., 0])
+    out[..., 0] /= p.r * p.mass_eff
+    np.subtract(tau_r, tau_l, out=out[..., 1])
+    out[..., 1] *= p.b
+    out[..., 1] /= p.r * p.inertia_eff
+    return out
+
+
+def rk4_step(state: np.ndarray, acc: np.ndarray, dt: float) -> np.ndarray:
+    """One RK4 step of ``state`` ``(B, N, 5)`` under the accelerations ``acc`` ``(B, N, 2)`` of
+    :func:`accelerations`: :func:`~sync_formation_env.dynamics.integrate` (``"rk4"``), bit for bit — the
+    same stage values and sums, with the x and y rows and the four stages' angles stacked."""
+    h, sixth = 0.5 * dt, dt / 6.0
+    vw = state[..., V : OMEGA + 1]
+    theta, w = state[..., THETA], state[..., OMEGA]
+    vw2 = h * acc  # (v2, w2): speed and yaw rate of stages 2 and 3
+    vw2 += vw
+    vw4 = dt * acc
+    vw4 += vw
+    v2, w2 = vw2[..., 0], vw2[..., 1]
+    angle = np.empty((4,) + theta.shape)
+    angle[0] = theta
+    np.multiply(h, w, out=angle[1])
+    np.multiply(h, w2, out=angle[2])
+    np.multiply(dt, w2, out=angle[3])
+    angle[1:] += theta
+    k = np.empty((2,) + angle.shape)  # k[0]: v cos(angle), k[1]: v sin(angle), per stage
+    np.cos(angle, out=k[0])
+    np.sin(angle, out=k[1])
+    k[:, 0] *= state[..., V]
+    k[:, 1:3] *= v2
+    k[:, 3] *= vw4[..., 0]
+    k[:, 1:3] *= 2.0
+    xy = k[:, 0] + k[:, 1]
+    xy += k[:, 2]
+    xy += k[:, 3]
+    xy *= sixth
+    out = np.empty_like(state)
+    np.add(state[..., 0:2], xy.transpose(1, 2, 0), out=out[..., 0:2])
+    two = 2.0 * w2
+    turn = w + two
+    turn += two
+    turn += vw4[..., 1]
+    turn *= sixth
+    np.add(theta, turn, out=out[..., THETA])
+    two = 2.0 * acc
+    rates = acc + two
+    rates += two
+    rates += acc
+    rates *= sixth
+    np.add(vw, rates, out=out[..., V : OMEGA + 1])
+    return out
+
+
+def lagrange_multipliers(state: np.ndarray, torque: np.ndarray, acc: np.ndarray, p: PhysicalParams) -> np.ndarray:
+    """:func:`~sync_formation_env.dynamics.lagrange_multipliers` from the stacked accelerations, bit for bit."""
+    out = np.empty(state.shape[:-1] + (3,))
+    np.multiply(p.m, state[..., V], out=out[..., 0])
+    out[..., 0] *= state[..., OMEGA]
+    v_dot = acc[..., 0]
+    bw = p.b * acc[..., 1]
+    wheel = np.empty(torque.shape)
+    np.add(v_dot, bw, out=wheel[..., 0])
+    np.subtract(v_dot, bw, out=wheel[..., 1])
+    r = p.r[..., None]
+    wheel *= p.wheel_inertia[..., None]
+    wheel /= r
+    np.subtract(torque, wheel, out=wheel)
+    np.divide(wheel, r, out=out[..., 1:3])
+    return out
+
+
+# --- errors, observation, reward ---------------------------------------------------------------------
+class Evaluation(NamedTuple):
+    """What :func:`evaluate` computes for ``B`` environments."""
+
+    obs: np.ndarray  #: (B, N, OBS_DIM) float32, not yet clamped
+    terms: RewardTerms  #: the weighted reward terms, (B, N) each
+    errors: FormationErrors
+    error_norm: np.ndarray  #: ‖e_i‖, (B, N)
+    term_block: np.ndarray  #: (4, B, N): the memory of ``terms`` (total, position, sync, effort), for one finiteness check
+
+
+_C = OBS_INDEX
+
+
+def evaluate(
+    state: np.ndarray, targets: FormationTargets, torque: np.ndarray, time_fraction: np.ndarray, config: EnvConfig
+) -> Evaluation:
+    """Errors (:func:`~sync_formation_env.errors.compute_errors`, no lateral motion), observation
+    (:func:`~sync_formation_env.observation.build_observation`) and reward terms
+    (:func:`~sync_formation_env.reward.compute_reward`) of ``state`` ``(B, N, 5)``, bit for bit.
+
+    :param state: the robot states.
+    :param targets: the formation at the same times.
+    :param torque: the wheel torques applied ``(B, N, 2)`` [N·m].
+    :param time_fraction: ``(B,)``.
+    :param config: the environment settings (reward weights, error bound).
+    """
+    B, N = state.shape[:2]
+    trig = np.empty((B, N, 2))  # (cos θ, sin θ)
+    theta = state[..., THETA]
+    np.cos(theta, out=trig[..., 0])
+    np.sin(theta, out=trig[..., 1])
+    q_dot = trig * state[..., V : V + 1]
+    # vec[:, :, k]: e, ė, q̇^d, q̈^d — the vectors the observation shows in the body frame
+    vec = np.empty((B, N, 4, 2))
+    np.subtract(targets.q, state[..., 0:2], out=vec[:, :, 0])
+    np.subtract(targets.q_dot, q_dot, out=vec[:, :, 1])
+    vec[:, :, 2] = targets.q_dot
+    vec[:, :, 3] = targets.q_ddot
+    e, e_dot = vec[:, :, 0], vec[:, :, 1]
+    ce = targets.c[:, :, None, :] * vec[:, :, 0:2]  # (c e, c ė) ...
+    ce_dot = ce[:, :, 1]
+    ce_dot += targets.c_dot * e  # ... then d/dt (c e) = c ė + ċ e
+    flat = ce.reshape(B, N * 4)  # ε = c e − (c e)_{i+1}, for both at once (errors._minus_next)
+    sync = np.empty((B, N, 2, 2))
+    sflat = sync.reshape(B, N * 4)
+    np.subtract(flat[:, :-4], flat[:, 4:], out=sflat[:, :-4])
+    np.subtract(flat[:, -4:], flat[:, :4], out=sflat[:, -4:])
+
+    obs = np.empty((B, N, OBS_DIM), dtype=np.float32)
+    obs[..., _C["v"] : _C["omega"] + 1] = state[..., V : OMEGA + 1]
+    obs[..., _C["cos_theta"] : _C["sin_theta"] + 1] = trig
+    rot0 = trig * _FLIP  # (cos θ, −sin θ): fwd, lat from x
+    body = vec[..., 0:1] * rot0[:, :, None, :]
+    body += vec[..., 1:2] * trig[:, :, None, ::-1]  # (sin θ, cos θ): fwd, lat from y
+    obs[..., _C["e_fwd"] : _C["e_dot_lat"] + 1] = body[:, :, 0:2].reshape(B, N, 4)
+    obs[..., _C["qd_dot_fwd"] : _C["qd_ddot_lat"] + 1] = body[:, :, 2:4].reshape(B, N, 4)
+    seen = obs[..., _C["sync_x"] : _C["sync_prev_dot_y"] + 1].reshape(B, N, 2, 2, 2)  # (ε, ε̇) × (own, prev) × xy
+    seen[:, :, :, 0] = sync
+    seen[:, 1:, :, 1] = seen[:, :-1, :, 0]
+    seen[:, 0, :, 1] = seen[:, -1, :, 0]
+    obs[..., _C["c_x"] : _C["c_x"] + 2] = targets.c
+    obs[..., _C["c_dot_x"] : _C["c_dot_x"] + 2] = targets.c_dot
+    obs[..., _C["c_ddot_x"] : _C["c_ddot_x"] + 2] = targets.c_ddot
+    obs[..., _C["shape_power"]] = targets.power[:, None]
+    obs[..., _C["shape_power_dot"]] = targets.power_dot[:, None]
+    obs[..., _C["time_fraction"]] = time_fraction[:, None]
+
+    terms, pos_sq = _reward(e, sync[:, :, 0], torque, config)
+    errors = FormationErrors(e, e_dot, ce[:, :, 0], ce_dot, sync[:, :, 0], sync[:, :, 1], q_dot)
+    return Evaluation(obs, terms, errors, np.sqrt(pos_sq), terms.total.base)
+
+
+_FLIP = np.array([1.0, -1.0])
+
+
+def _reward(e: np.ndarray, sync: np.ndarray, torque: np.ndarray, config: EnvConfig) -> tuple[RewardTerms, np.ndarray]:
+    """:func:`~sync_formation_env.reward.compute_reward` (far distance: the error bound), bit for bit, and ``‖e_i‖²``."""
+    w = config.reward
+    B, N = e.shape[:2]
+    sq = np.empty((B, N, 3, 2))  # e, ε, τ / τ_ref
+    sq[:, :, 0] = e
+    sq[:, :, 1] = sync
+    np.divide(torque, w.effort_reference_torque, out=sq[:, :, 2])
+    sq *= sq
+    s = sq[..., 0] + sq[..., 1]  # (B, N, 3): ‖e‖², ‖ε‖², ‖τ/τ_ref‖²
+    pos_sq = s[..., 0]
+    pair = np.empty((B, N))  # ‖ε_i‖² + ‖ε_{i−1}‖²
+    np.add(s[:, 1:, 1], s[:, :-1, 1], out=pair[:, 1:])
+    np.add(s[:, 0, 1], s[:, -1, 1], out=pair[:, 0])
+    effort_sq = 0.5 * s[..., 2]
+    terms = np.empty((4, B, N))  # total, position, sync, effort
+    if w.kind == "quadratic":
+        np.multiply(-w.position, pos_sq, out=terms[1])
+        np.multiply(-w.sync * 0.5, pair, out=terms[2])
+        np.multiply(-w.effort, effort_sq, out=terms[3])
+    else:
+        far = config.max_position_error
+        d = far if math.isfinite(far) else _FAR_DEFAULT
+        x = np.empty((2, B, N))  # position, synchronisation
+        x[0] = pos_sq
+        np.multiply(0.5, pair, out=x[1])
+        scale = np.array([w.position_scale * w.position_scale, w.sync_scale * w.sync_scale])[:, None, None]
+        rho = np.negative(x) / scale
+        np.expm1(rho, out=rho)
+        np.negative(rho, out=rho)  # reward._rho
+        lin = np.sqrt(x)
+        lin /= d
+        np.minimum(lin, 1.0, out=lin)
+        lin *= w.far_field
+        rho += lin
+        np.multiply(rho, np.array([-w.position, -w.sync])[:, None, None], out=terms[1:3])
+        np.minimum(effort_sq, 1.0, out=effort_sq)
+        np.multiply(-w.effort, effort_sq, out=terms[3])
+    np.add(terms[1], terms[2], out=terms[0])
+    terms[0] += terms[3]
+    return RewardTerms(terms[0], terms[1], terms[2], terms[3], np.zeros((B, N))), pos_sq
