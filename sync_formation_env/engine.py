@@ -18,6 +18,7 @@ for bit in fewer, fused numpy calls. The engine chooses it; larger batches use t
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -163,6 +164,7 @@ class Engine:
         #: whether this engine takes the small-batch fast path (:mod:`~sync_formation_env.fastpath`)
         self.fast_path = small
         self._fast_rk4 = small and config.integrator == "rk4"
+        self._rk4_scratch = fastpath.RK4Scratch(batch_size * config.n_robots) if self._fast_rk4 else None
         #: the fused evaluation needs the true state to be what is observed and no lateral motion
         self._fast_eval = small and not self._observing and not self._lateral
         self._table = (
@@ -262,7 +264,7 @@ class Engine:
         expected = (self.batch_size, self.n_robots, 2)
         if a.shape != expected:
             raise ValueError(f"actions must have shape {expected}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(np.add.reduce(a.reshape(-1))) and not np.all(np.isfinite(a)):  # a finite sum: all finite
             bad = np.argwhere(~np.isfinite(a))[0]
             raise ValueError(f"actions must be finite; env {bad[0]}, robot {bad[1]} has {a[tuple(bad)]}")
         return a
@@ -277,7 +279,11 @@ class Engine:
         if self._last is None:
             raise RuntimeError("call reset() before step()")
         cfg = self.config
-        command = np.clip(a, self.action_low, self.action_high) * self.action_scale
+        if self.fast_path:  # the same numbers as np.clip for finite actions, in two ufunc calls
+            command = np.minimum(np.maximum(a, self.action_low), self.action_high)
+            command *= self.action_scale
+        else:
+            command = np.clip(a, self.action_low, self.action_high) * self.action_scale
         lagrange = acc = None
         with np.errstate(over="ignore", invalid="ignore"):  # non-finite states are detected and reported
             if self._physics:
@@ -298,7 +304,7 @@ class Engine:
     def _integrate(self, state: np.ndarray, torque: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.ndarray | None]:
         """``n_steps`` physics steps under ``torque`` (:func:`~sync_formation_env.dynamics.integrate`).
 
-        :returns: the new state and, on the fast path, the stacked accelerations ``(B, N, 2)`` of ``torque``
+        :returns: the new state and, on the fast path, the accelerations ``(2, B·N)`` of ``torque``
             (which the Lagrange multipliers reuse); ``None`` on the reference path.
         """
         cfg = self.config
@@ -306,7 +312,7 @@ class Engine:
             return dynamics.integrate(state, torque, self.params, cfg.dt, n_steps, cfg.integrator), None  # type: ignore[arg-type]
         acc = fastpath.accelerations(torque, self.params)
         for _ in range(n_steps):
-            state = fastpath.rk4_step(state, acc, cfg.dt)
+            state = fastpath.rk4_step(state, acc, cfg.dt, self._rk4_scratch)
         return state, acc
 
     def _wheel_torque(self, state: np.ndarray, command: np.ndarray) -> np.ndarray:
@@ -422,7 +428,7 @@ class Engine:
         reset_ids: np.ndarray | None,
         acc: np.ndarray | None = None,
     ) -> StepResult:
-        """The result of the whole batch's current state; ``acc``: the stacked accelerations of ``torque``
+        """The result of the whole batch's current state; ``acc``: the accelerations ``(2, B·N)`` of ``torque``
         when the fast path's integrator computed them."""
         cfg = self.config
         t = self.time
@@ -457,11 +463,11 @@ class Engine:
             lagrange = fastpath.lagrange_multipliers(state, torque, acc, self.params)
         frac = np.minimum(steps / cfg.max_steps, 1.0)
         ev = fastpath.evaluate(state, targets, torque, frac, cfg)
-        clean = (
-            np.isfinite(np.add.reduce(state.reshape(-1)))
-            and np.isfinite(np.add.reduce(ev.obs.reshape(-1)))
-            and np.isfinite(np.add.reduce(ev.term_block.reshape(-1)))
-            and not np.any(ev.error_norm > cfg.max_position_error)
+        clean = (  # a finite sum proves every entry finite; the largest error (NaN: not finite) within the bound
+            math.isfinite(np.add.reduce(state.reshape(-1)))
+            and math.isfinite(np.add.reduce(ev.obs.reshape(-1)))
+            and math.isfinite(np.add.reduce(ev.term_block.reshape(-1)))
+            and not np.maximum.reduce(ev.error_norm.reshape(-1)) > cfg.max_position_error
         )
         if not clean:
             return self._result(state, steps, None, ev.obs, ev.errors, torque, lagrange, targets, t, ev.terms)

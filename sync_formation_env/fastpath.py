@@ -126,70 +126,107 @@ class FormationTable:
 
 # --- physics ---------------------------------------------------------------------------------------
 def accelerations(torque: np.ndarray, p: PhysicalParams) -> np.ndarray:
-    """``(v̇, ω̇)`` stacked ``(B, N, 2)``: :func:`~sync_formation_env.dynamics.accelerations`, bit for bit."""
-    out = np.empty(torque.shape)
-    tau_r, tau_l = torque[..., 0], torque[..., 1]
-    np.add(tau_r, tau_l, out=out[..., 0])
-    out[..., 0] /= p.r * p.mass_eff
-    np.subtract(tau_r, tau_l, out=out[..., 1])
-    out[..., 1] *= p.b
-    out[..., 1] /= p.r * p.inertia_eff
+    """``(v̇, ω̇)`` as two contiguous rows ``(2, B·N)``: :func:`~sync_formation_env.dynamics.accelerations`, bit
+    for bit (numpy calls on short contiguous rows cost least)."""
+    n = torque.shape[0] * torque.shape[1]
+    pair = torque.reshape(n, 2)
+    tau_r, tau_l = pair[:, 0], pair[:, 1]
+    out = np.empty((2, n))
+    np.add(tau_r, tau_l, out=out[0])
+    out[0] /= (p.r * p.mass_eff).reshape(n)
+    np.subtract(tau_r, tau_l, out=out[1])
+    out[1] *= np.reshape(p.b, n)
+    out[1] /= (p.r * p.inertia_eff).reshape(n)
     return out
 
 
-def rk4_step(state: np.ndarray, acc: np.ndarray, dt: float) -> np.ndarray:
-    """One RK4 step of ``state`` ``(B, N, 5)`` under the accelerations ``acc`` ``(B, N, 2)`` of
+class RK4Scratch:
+    """Scratch rows of :func:`rk4_step` for ``n`` robots (reused from step to step; none is handed out)."""
+
+    #: the stage weights of RK4's sum (1, 2, 2, 1), one per row of the stacked stage derivatives
+    WEIGHTS = np.array([1.0, 2.0, 2.0, 1.0])[:, None]
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.cols = np.empty((5, n))  # the state, one row per component
+        self.speed = np.empty((4, n))  # v of the four stages
+        self.angle = np.empty((4, n))  # θ of the four stages
+        self.k = np.empty((2, 4, n))  # v cos θ, v sin θ of the four stages
+        self.yaw = np.empty((2, n))  # ω of stages 2/3 and 4
+        self.xy = np.empty((2, n))
+        self.two = np.empty((2, n))
+
+
+def rk4_step(state: np.ndarray, acc: np.ndarray, dt: float, scratch: RK4Scratch | None = None) -> np.ndarray:
+    """One RK4 step of ``state`` ``(B, N, 5)`` under the accelerations ``acc`` ``(2, B·N)`` of
     :func:`accelerations`: :func:`~sync_formation_env.dynamics.integrate` (``"rk4"``), bit for bit — the
-    same stage values and sums, with the x and y rows and the four stages' angles stacked."""
+    same stage values and sums (``dynamics._step_rk4``), computed on contiguous rows, with the four stages'
+    angles stacked (two trigonometric calls) and the x and y sums done together.
+
+    :param scratch: reusable scratch rows for ``B·N`` robots (default: fresh ones).
+    :returns: the new state, a new C-contiguous array.
+    """
+    B, N, dim = state.shape
+    sc = scratch if scratch is not None else RK4Scratch(B * N)
     h, sixth = 0.5 * dt, dt / 6.0
-    vw = state[..., V : OMEGA + 1]
-    theta, w = state[..., THETA], state[..., OMEGA]
-    vw2 = h * acc  # (v2, w2): speed and yaw rate of stages 2 and 3
-    vw2 += vw
-    vw4 = dt * acc
-    vw4 += vw
-    v2, w2 = vw2[..., 0], vw2[..., 1]
-    angle = np.empty((4,) + theta.shape)
+    cols = sc.cols
+    cols[...] = state.reshape(B * N, dim).T
+    theta, v, w = cols[THETA], cols[V], cols[OMEGA]
+    v_dot, w_dot = acc[0], acc[1]
+    speed, angle, yaw = sc.speed, sc.angle, sc.yaw
+    speed[0] = v
+    np.multiply(h, v_dot, out=speed[1])  # v2 = v + h v̇ (stages 2 and 3)
+    speed[1] += v
+    speed[2] = speed[1]
+    np.multiply(dt, v_dot, out=speed[3])  # v4 = v + dt v̇
+    speed[3] += v
+    w2, w4 = yaw[0], yaw[1]
+    np.multiply(h, w_dot, out=w2)
+    w2 += w
+    np.multiply(dt, w_dot, out=w4)
+    w4 += w
     angle[0] = theta
-    np.multiply(h, w, out=angle[1])
+    np.multiply(h, w, out=angle[1])  # θ + h ω, θ + h w2, θ + dt w2
     np.multiply(h, w2, out=angle[2])
     np.multiply(dt, w2, out=angle[3])
     angle[1:] += theta
-    k = np.empty((2,) + angle.shape)  # k[0]: v cos(angle), k[1]: v sin(angle), per stage
+    k = sc.k
     np.cos(angle, out=k[0])
     np.sin(angle, out=k[1])
-    k[:, 0] *= state[..., V]
-    k[:, 1:3] *= v2
-    k[:, 3] *= vw4[..., 0]
-    k[:, 1:3] *= 2.0
-    xy = k[:, 0] + k[:, 1]
+    k *= speed
+    k *= sc.WEIGHTS  # × 1 is exact: only stages 2 and 3 change
+    xy = np.add(k[:, 0], k[:, 1], out=sc.xy)
     xy += k[:, 2]
     xy += k[:, 3]
     xy *= sixth
-    out = np.empty_like(state)
-    np.add(state[..., 0:2], xy.transpose(1, 2, 0), out=out[..., 0:2])
-    two = 2.0 * w2
-    turn = w + two
-    turn += two
-    turn += vw4[..., 1]
+    new = np.empty((dim, B * N))
+    np.add(cols[0:2], xy, out=new[0:2])
+    two = sc.two
+    turn = new[THETA]
+    np.multiply(2.0, w2, out=two[0])
+    np.add(w, two[0], out=turn)  # ω + 2 w2 + 2 w2 + w4
+    turn += two[0]
+    turn += w4
     turn *= sixth
-    np.add(theta, turn, out=out[..., THETA])
-    two = 2.0 * acc
-    rates = acc + two
+    turn += theta
+    rates = new[V : OMEGA + 1]
+    np.multiply(2.0, acc, out=two)
+    np.add(acc, two, out=rates)  # a + 2a + 2a + a
     rates += two
     rates += acc
     rates *= sixth
-    np.add(vw, rates, out=out[..., V : OMEGA + 1])
-    return out
+    rates += cols[V : OMEGA + 1]
+    return np.ascontiguousarray(new.T).reshape(B, N, dim)
 
 
 def lagrange_multipliers(state: np.ndarray, torque: np.ndarray, acc: np.ndarray, p: PhysicalParams) -> np.ndarray:
-    """:func:`~sync_formation_env.dynamics.lagrange_multipliers` from the stacked accelerations, bit for bit."""
-    out = np.empty(state.shape[:-1] + (3,))
+    """:func:`~sync_formation_env.dynamics.lagrange_multipliers` from the rows of :func:`accelerations`, bit for bit."""
+    B, N = state.shape[:2]
+    out = np.empty((B, N, 3))
     np.multiply(p.m, state[..., V], out=out[..., 0])
     out[..., 0] *= state[..., OMEGA]
-    v_dot = acc[..., 0]
-    bw = p.b * acc[..., 1]
+    v_dot = acc[0].reshape(B, N)
+    bw = p.b * acc[1].reshape(B, N)
     wheel = np.empty(torque.shape)
     np.add(v_dot, bw, out=wheel[..., 0])
     np.subtract(v_dot, bw, out=wheel[..., 1])
