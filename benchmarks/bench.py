@@ -3,6 +3,8 @@
 What it measures (the ``paper`` scenario: N = 4 robots, RK4, dt = 5 ms, no frame skip):
 
 * the PettingZoo ``parallel_env``: environment steps per second with random actions (dicts in and out);
+  its AEC face (``sync_formation_v0.env()``, one agent per call) and the parallel environment of the task
+  ``paper-vel-50ms-v0`` (velocity interface, 50 ms control: ten physics steps per environment step);
 * the batched engine (:class:`~sync_formation_env.engine.Engine`, the whole step: physics,
   formation, errors, observations, rewards) and :class:`~sync_formation_env.vector.BatchedEnv`
   (plus auto-reset and episode statistics): robot-steps per second for each ``B``;
@@ -17,7 +19,10 @@ Two versions of the environment package are compared in one sitting by :mod:`ben
 
 Each number is the best of ``--repeats`` timed windows of ``--seconds`` each (the best, because other
 processes on a shared machine only ever slow a run down). The PettingZoo and MPE2 windows alternate,
-so that the ratio of the two is taken under the same load. VMAS runs last (torch's worker threads
+so that the ratio of the two is taken under the same load (the AEC face and the task environment
+alternate with them too). The engine at ``B = 1`` is also timed on its reference path
+(``Engine(..., fast_path=False)``, the kernels every large batch uses), in alternation with the fast
+path the engine chooses by itself, and compared with :data:`ENGINE_B1_BEFORE`. VMAS runs last (torch's worker threads
 must not compete with the numpy measurements) and gets the better of torch's default thread count
 and one thread. Random actions are drawn beforehand, so their cost is not counted for any simulator.
 """
@@ -56,6 +61,10 @@ except ImportError:  # that checkout's benchmarks package predates cpu_model
 __all__ = ["BenchSettings", "run_benchmark", "main"]
 
 _POOL = 64  # pre-drawn random action sets, cycled
+#: the engine's robot-steps/s at B = 1 before the small-batch fast path (issue #33; 2-core AMD EPYC, shared)
+ENGINE_B1_BEFORE = 9.5e3
+#: the task environment timed beside MPE2 (velocity interface, 50 ms control)
+TASK_ID = "paper-vel-50ms-v0"
 
 
 @dataclass(frozen=True)
@@ -94,6 +103,10 @@ class Results:
     machine: dict[str, Any]
     pettingzoo_env_steps_per_s: float | None = None
     mpe2_env_steps_per_s: float | None = None
+    aec_env_steps_per_s: float | None = None  #: the AEC face: agent steps/s divided by N
+    task_env_steps_per_s: float | None = None  #: the parallel environment of :data:`TASK_ID`
+    engine_b1_reference_robot_steps_per_s: float | None = None  #: B = 1 on the reference path
+    engine_b1_fast_robot_steps_per_s: float | None = None  #: B = 1 on the fast path, alternating with it
     engine_robot_steps_per_s: dict[int, float] = field(default_factory=dict)
     batched_env_robot_steps_per_s: dict[int, float] = field(default_factory=dict)
     sb3_vecenv_slot_steps_per_s: dict[int, float] = field(default_factory=dict)
@@ -137,6 +150,57 @@ def _pettingzoo(s: BenchSettings) -> Callable[[int], None]:
         env.step(pool_dicts[n % _POOL])
 
     return step
+
+
+def _aec(s: BenchSettings) -> tuple[Callable[[int], None], int]:
+    """A step function of the AEC face (one agent's action per call) and the number of agents."""
+    from sync_formation_env.sync_formation_v0 import env as aec_env
+
+    env = aec_env(scenario="paper")
+    env.reset(seed=s.seed)
+    rng = np.random.default_rng(s.seed)
+    pool = rng.uniform(-1, 1, (_POOL, 2)).astype(np.float32)
+
+    def step(n: int) -> None:
+        if not env.agents:
+            env.reset()
+        env.step(pool[n % _POOL])
+
+    return step, len(env.possible_agents)
+
+
+def _task(s: BenchSettings) -> Callable[[int], None]:
+    """A step function of the parallel environment of :data:`TASK_ID` (random actions, reset at episode end)."""
+    from sync_formation_env.tasks import make_task
+
+    env = make_task(TASK_ID).parallel_env()
+    env.reset(seed=s.seed)
+    rng = np.random.default_rng(s.seed)
+    agents = list(env.possible_agents)
+    pool = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in agents} for _ in range(_POOL)]
+
+    def step(n: int) -> None:
+        if not env.agents:
+            env.reset(seed=s.seed + n)
+        env.step(pool[n % _POOL])
+
+    return step
+
+
+def _engine_paths(res: Results, s: BenchSettings) -> None:
+    """The engine at B = 1 on its reference path and on the fast path, windows alternating."""
+    cfg = make_config("paper")
+    pool = _actions(1, cfg.n_robots, s)
+    steps = []
+    for fast in (False, True):
+        eng = Engine(cfg, 1, fast_path=fast)
+        eng.reset([np.random.default_rng(0)])
+        steps.append(lambda n, eng=eng: eng.step(pool[n % len(pool)]))
+    best = [0.0, 0.0]
+    for _ in range(s.repeats):
+        for k, step in enumerate(steps):
+            best[k] = max(best[k], _best_rate(step, cfg.n_robots, s, repeats=1))
+    res.engine_b1_reference_robot_steps_per_s, res.engine_b1_fast_robot_steps_per_s = best
 
 
 def _actions(B: int, N: int, s: BenchSettings) -> np.ndarray:
@@ -286,7 +350,10 @@ def _vmas(B: int, s: BenchSettings) -> float | None:
 def run_benchmark(s: BenchSettings) -> Results:
     """Run every measurement (with a progress bar when ``tqdm`` is installed)."""
     res = Results(settings=asdict(s), machine=_machine())
-    tasks: list[tuple[str, Callable[[], None]]] = [("pettingzoo vs mpe2", lambda: _single_env_pair(res, s))]
+    tasks: list[tuple[str, Callable[[], None]]] = [
+        ("pettingzoo vs mpe2", lambda: _single_env_pair(res, s)),
+        ("engine B=1 paths", lambda: _engine_paths(res, s)),
+    ]
     for B in s.sizes:
         tasks.append((f"engine B={B}", lambda B=B: res.engine_robot_steps_per_s.__setitem__(B, _engine(B, s))))
         tasks.append((f"batched B={B}", lambda B=B: res.batched_env_robot_steps_per_s.__setitem__(B, _batched(B, s))))
@@ -306,16 +373,22 @@ def run_benchmark(s: BenchSettings) -> Results:
 
 
 def _single_env_pair(res: Results, s: BenchSettings) -> None:
-    """PettingZoo and MPE2 windows alternate, so that both see the same machine load."""
+    """PettingZoo, MPE2, AEC and task windows alternate, so that all see the same machine load."""
     pz = _pettingzoo(s)
     mpe = _mpe2(s) if s.references else None
-    best_pz, best_mpe = 0.0, 0.0
+    aec, n_agents = _aec(s)
+    task = _task(s)
+    best_pz = best_mpe = best_aec = best_task = 0.0
     for _ in range(s.repeats):
         best_pz = max(best_pz, _best_rate(pz, 1.0, s, repeats=1))
         if mpe is not None:
             best_mpe = max(best_mpe, _best_rate(mpe, 1.0, s, repeats=1))
+        best_aec = max(best_aec, _best_rate(aec, 1.0 / n_agents, s, repeats=1))
+        best_task = max(best_task, _best_rate(task, 1.0, s, repeats=1))
     res.pettingzoo_env_steps_per_s = best_pz
     res.mpe2_env_steps_per_s = best_mpe if mpe is not None else None
+    res.aec_env_steps_per_s = best_aec
+    res.task_env_steps_per_s = best_task
     if mpe is not None:
         res.notes["mpe2_module"] = mpe2_spread_module().__name__.split(".")[-1]
 
@@ -371,11 +444,21 @@ def format_table(res: Results) -> str:
         )
     pz, mpe = res.pettingzoo_env_steps_per_s, res.mpe2_env_steps_per_s
     mpe_txt = _fmt(mpe) if mpe else res.notes.get("mpe2", "n/a")
-    ratio = f" ({pz / mpe:.2f}× MPE2)" if pz and mpe else ""
+
+    def vs_mpe(x: float | None) -> str:
+        return f" ({x / mpe:.2f}× MPE2)" if x and mpe else ""
+
+    ref, fast = res.engine_b1_reference_robot_steps_per_s, res.engine_b1_fast_robot_steps_per_s
     lines += [
         "",
-        f"PettingZoo parallel_env (N=4, RK4): {_fmt(pz)} env-steps/s{ratio}; "
+        f"PettingZoo parallel_env (N=4, RK4): {_fmt(pz)} env-steps/s{vs_mpe(pz)}; "
         f"MPE2 {res.notes.get('mpe2_module', 'simple_spread')} (N=4, continuous): {mpe_txt} env-steps/s",
+        f"AEC env (N=4): {_fmt(res.aec_env_steps_per_s)} env-steps/s{vs_mpe(res.aec_env_steps_per_s)}; "
+        f"task {TASK_ID}: {_fmt(res.task_env_steps_per_s)} env-steps/s{vs_mpe(res.task_env_steps_per_s)}",
+        f"engine B=1: fast path {_fmt(fast)} robot-steps/s, reference path {_fmt(ref)} (same run: "
+        f"{fast / ref:.2f}×)" if fast and ref else "engine B=1: n/a",
+        f"engine B=1 before the fast path (issue #33, 2-core AMD EPYC): {_fmt(ENGINE_B1_BEFORE)} robot-steps/s; "
+        f"this run's table: {_fmt(res.engine_robot_steps_per_s.get(1))}",
     ]
     lines += [f"note ({k}): {v}" for k, v in res.notes.items()]
     return "\n".join(lines)
