@@ -165,6 +165,7 @@ class Engine:
         self.fast_path = small
         self._fast_rk4 = small and config.integrator == "rk4"
         self._rk4_scratch = fastpath.RK4Scratch(batch_size * config.n_robots) if self._fast_rk4 else None
+        self._rows_cache: tuple[object, fastpath.RowParams] | None = None
         #: the fused evaluation needs the true state to be what is observed and no lateral motion
         self._fast_eval = small and not self._observing and not self._lateral
         self._table = (
@@ -251,6 +252,7 @@ class Engine:
         new = cfg.robot.broadcast(ids.size, self.n_robots, scale)
         for mine, fresh in zip(self.params, new, strict=True):
             mine[ids] = fresh
+        self._rows_cache = None  # changed in place
 
     @property
     def plain_physics(self) -> bool:
@@ -288,32 +290,65 @@ class Engine:
         with np.errstate(over="ignore", invalid="ignore"):  # non-finite states are detected and reported
             if self._physics:
                 torque, lagrange = self._integrate_with_options(command)
+            elif self._fast_rk4:
+                torque, acc = self._integrate_rows(command)
             elif self._velocity:
                 state = self.robot_state
                 for _ in range(cfg.frame_skip):
                     torque = self._wheel_torque(state, command)
-                    state, acc = self._integrate(state, torque, 1)
+                    state = self._integrate(state, torque, 1)
                 self.robot_state = state
             else:
                 torque = dynamics.saturate(command, cfg.torque_limit)
-                self.robot_state, acc = self._integrate(self.robot_state, torque, cfg.frame_skip)
+                self.robot_state = self._integrate(self.robot_state, torque, cfg.frame_skip)
             self.step_count += 1
             self._last = self._evaluate_unchecked(torque, lagrange, None, acc)
         return self._last
 
-    def _integrate(self, state: np.ndarray, torque: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.ndarray | None]:
-        """``n_steps`` physics steps under ``torque`` (:func:`~sync_formation_env.dynamics.integrate`).
+    def _row_params(self) -> fastpath.RowParams:
+        """The parameters as rows for the fast path's physics, rebuilt when ``params`` changed (a reset's
+        randomisation changes them in place and drops the cache; a new ``params`` object is noticed here)."""
+        cached = self._rows_cache
+        if cached is None or cached[0] is not self.params:
+            cached = self._rows_cache = (self.params, fastpath.RowParams(self.params, self.nominal_params))
+        return cached[1]
 
-        :returns: the new state and, on the fast path, the accelerations ``(2, B·N)`` of ``torque``
-            (which the Lagrange multipliers reuse); ``None`` on the reference path.
+    def _integrate_rows(self, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The plain physics of one control step on the fast path (:mod:`~sync_formation_env.fastpath`): the
+        state in component rows over all ``frame_skip`` RK4 steps, the same numbers as the reference loop.
+
+        :param command: the clipped action in physical units (wheel torques, or ``(v, ω)`` commands).
+        :returns: the wheel torques of the last physics step ``(B, N, 2)`` and their acceleration rows.
         """
+        cfg, rp, sc = self.config, self._row_params(), self._rk4_scratch
+        B, N = self.batch_size, self.n_robots
+        cols = fastpath.to_rows(self.robot_state)
+        if self._velocity:
+            cmd = fastpath.to_rows(command)
+            for _ in range(cfg.frame_skip):
+                tau = fastpath.velocity_loop_torque(cols, cmd, rp, cfg.velocity_loop.bandwidth, cfg.torque_limit)
+                acc = fastpath.accelerations(tau, rp)
+                cols = fastpath.rk4_rows(cols, acc, cfg.dt, sc)
+            torque = fastpath.from_rows(tau, B, N)
+        else:
+            torque = np.minimum(np.maximum(command, -cfg.torque_limit), cfg.torque_limit)  # dynamics.saturate
+            acc = fastpath.accelerations(fastpath.to_rows(torque), rp)
+            for _ in range(cfg.frame_skip):
+                cols = fastpath.rk4_rows(cols, acc, cfg.dt, sc)
+        self.robot_state = fastpath.from_rows(cols, B, N)
+        return torque, acc
+
+    def _integrate(self, state: np.ndarray, torque: np.ndarray, n_steps: int) -> np.ndarray:
+        """``n_steps`` physics steps under ``torque`` (:func:`~sync_formation_env.dynamics.integrate`), on the
+        fast path's kernels when the engine takes it."""
         cfg = self.config
         if not self._fast_rk4:
-            return dynamics.integrate(state, torque, self.params, cfg.dt, n_steps, cfg.integrator), None  # type: ignore[arg-type]
-        acc = fastpath.accelerations(torque, self.params)
+            return dynamics.integrate(state, torque, self.params, cfg.dt, n_steps, cfg.integrator)  # type: ignore[arg-type]
+        acc = fastpath.accelerations(fastpath.to_rows(torque), self._row_params())
+        cols = fastpath.to_rows(state)
         for _ in range(n_steps):
-            state = fastpath.rk4_step(state, acc, cfg.dt, self._rk4_scratch)
-        return state, acc
+            cols = fastpath.rk4_rows(cols, acc, cfg.dt, self._rk4_scratch)
+        return fastpath.from_rows(cols, *state.shape[:2])
 
     def _wheel_torque(self, state: np.ndarray, command: np.ndarray) -> np.ndarray:
         """The commanded wheel torques for one physics step: the (saturated) torque command itself, or
@@ -351,7 +386,7 @@ class Engine:
             step.time, step.torque, step.total, step.lateral_force = t0 + s * cfg.dt, torque, torque, None
             for hook in hooks["forces"]:
                 hook(step)
-            step.state = self._integrate(step.state, step.total, 1)[0]
+            step.state = self._integrate(step.state, step.total, 1)
             for hook in hooks["after_physics"]:
                 hook(step)
         self.robot_state = step.state
@@ -459,7 +494,7 @@ class Engine:
         cfg, state, steps = self.config, self.robot_state, self.step_count
         if lagrange is None:
             if acc is None:
-                acc = fastpath.accelerations(torque, self.params)
+                acc = fastpath.accelerations(fastpath.to_rows(torque), self._row_params())
             lagrange = fastpath.lagrange_multipliers(state, torque, acc, self.params)
         frac = np.minimum(steps / cfg.max_steps, 1.0)
         ev = fastpath.evaluate(state, targets, torque, frac, cfg)

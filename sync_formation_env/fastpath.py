@@ -10,9 +10,10 @@ the reference ones (:mod:`dynamics`, :mod:`formation`, :mod:`errors`, :mod:`obse
 * :class:`FormationTable`: the formation is a fixed function of the step index, so its targets are
   evaluated for blocks of :data:`FormationTable.BLOCK` future steps at once (one batched call of
   :func:`~sync_formation_env.formation.evaluate_formation`) and a step reads its row;
-* :func:`accelerations` and :func:`rk4_step`: the wheel accelerations computed once per step (the
-  integrator and the Lagrange multipliers share them) and an RK4 step whose four stages' sines and
-  cosines are two calls;
+* :func:`accelerations`, :func:`velocity_loop_torque` and :func:`rk4_rows`: the physics on contiguous
+  component rows, kept in rows over the frame skip's physics steps; the accelerations are shared by the
+  integrator and the Lagrange multipliers, and an RK4 step takes its four stages' sines and cosines in two
+  calls;
 * :func:`evaluate`: errors, observation, Lagrange multipliers and reward of the plain engine (no
   option that changes what is observed, no lateral motion) on stacked arrays.
 
@@ -48,7 +49,10 @@ from .observation import OBS_DIM, OBS_INDEX
 from .params import PhysicalParams
 from .reward import _FAR_DEFAULT, RewardTerms
 
-__all__ = ["FAST_PATH_MAX_ROBOTS", "FormationTable", "accelerations", "evaluate", "rk4_step", "tabulable"]
+__all__ = [
+    "FAST_PATH_MAX_ROBOTS", "FormationTable", "RK4Scratch", "RowParams", "accelerations", "evaluate", "from_rows",
+    "lagrange_multipliers", "rk4_rows", "tabulable", "to_rows", "velocity_loop_torque",
+]  # fmt: skip
 
 #: the largest ``B·N`` (robots stepped together) for which the engine takes the fast path
 FAST_PATH_MAX_ROBOTS = 64
@@ -125,30 +129,82 @@ class FormationTable:
 
 
 # --- physics ---------------------------------------------------------------------------------------
-def accelerations(torque: np.ndarray, p: PhysicalParams) -> np.ndarray:
-    """``(v̇, ω̇)`` as two contiguous rows ``(2, B·N)``: :func:`~sync_formation_env.dynamics.accelerations`, bit
-    for bit (numpy calls on short contiguous rows cost least)."""
-    n = torque.shape[0] * torque.shape[1]
-    pair = torque.reshape(n, 2)
-    tau_r, tau_l = pair[:, 0], pair[:, 1]
-    out = np.empty((2, n))
+# The physics works on "rows": the state as ``(5, B·N)`` (one contiguous row per component), wheel torques
+# and accelerations as ``(2, B·N)``. numpy calls on short contiguous rows cost least, and the frame skip's
+# physics steps stay in rows: the layout ``(B, N, 5)`` is converted once on the way in and once out.
+def to_rows(x: np.ndarray) -> np.ndarray:
+    """``(B, N, k)`` -> a contiguous ``(k, B·N)`` copy."""
+    return np.ascontiguousarray(x.reshape(-1, x.shape[-1]).T)
+
+
+def from_rows(rows: np.ndarray, batch_size: int, n_robots: int) -> np.ndarray:
+    """``(k, B·N)`` -> a C-contiguous ``(B, N, k)`` copy."""
+    return np.ascontiguousarray(rows.T).reshape(batch_size, n_robots, rows.shape[0])
+
+
+class RowParams:
+    """The robot parameters the physics needs, as rows ``(B·N,)``, formed once per engine step with the
+    reference's operations: ``r·m_eff`` and ``r·I_eff`` (the accelerations' denominators), ``b``; and, for the
+    velocity loop, the nominal ``m_eff``, ``I_eff``, ``b`` and ``r/2``."""
+
+    def __init__(self, p: PhysicalParams, nominal: PhysicalParams | None) -> None:
+        n = np.size(p.r * p.mass_eff)
+        self.den_v = (p.r * p.mass_eff).reshape(n)
+        self.den_w = (p.r * p.inertia_eff).reshape(n)
+        self.b = np.reshape(p.b, n)
+        if nominal is not None:
+            self.nom_mass = np.reshape(nominal.mass_eff, n)
+            self.nom_inertia = np.reshape(nominal.inertia_eff, n)
+            self.nom_b = np.reshape(nominal.b, n)
+            self.nom_half_r = (0.5 * nominal.r).reshape(n)
+
+
+def accelerations(torque: np.ndarray, rp: RowParams) -> np.ndarray:
+    """``(v̇, ω̇)`` rows ``(2, B·N)`` from torque rows ``(2, B·N)``:
+    :func:`~sync_formation_env.dynamics.accelerations`, bit for bit."""
+    tau_r, tau_l = torque[0], torque[1]
+    out = np.empty(torque.shape)
     np.add(tau_r, tau_l, out=out[0])
-    out[0] /= (p.r * p.mass_eff).reshape(n)
+    out[0] /= rp.den_v
     np.subtract(tau_r, tau_l, out=out[1])
-    out[1] *= np.reshape(p.b, n)
-    out[1] /= (p.r * p.inertia_eff).reshape(n)
+    out[1] *= rp.b
+    out[1] /= rp.den_w
     return out
 
 
+def velocity_loop_torque(cols: np.ndarray, command: np.ndarray, rp: RowParams, bandwidth: float,
+                         torque_limit: float) -> np.ndarray:  # fmt: skip
+    """Torque rows ``(2, B·N)`` of the velocity loop for state rows ``cols`` and command rows ``(2, B·N)``:
+    :func:`~sync_formation_env.velocity.velocity_loop_torque`, bit for bit."""
+    acc = np.subtract(command, cols[V : OMEGA + 1])
+    acc *= bandwidth  # (a_v, a_w)
+    force = acc[0]
+    force *= rp.nom_mass
+    turn = acc[1]
+    turn *= rp.nom_inertia
+    turn /= rp.nom_b
+    torque = np.empty(acc.shape)
+    np.add(force, turn, out=torque[0])
+    np.subtract(force, turn, out=torque[1])
+    torque *= rp.nom_half_r
+    if math.isfinite(torque_limit):
+        size = np.abs(torque)
+        peak = np.maximum(size[0], size[1])  # = np.max(|τ|, axis=-1): NaN propagates the same
+        np.maximum(peak, 1e-300, out=peak)
+        np.divide(torque_limit, peak, out=peak)
+        np.minimum(1.0, peak, out=peak)
+        torque *= peak
+    return torque
+
+
 class RK4Scratch:
-    """Scratch rows of :func:`rk4_step` for ``n`` robots (reused from step to step; none is handed out)."""
+    """Scratch rows of :func:`rk4_rows` for ``n`` robots (reused from step to step; none is handed out)."""
 
     #: the stage weights of RK4's sum (1, 2, 2, 1), one per row of the stacked stage derivatives
     WEIGHTS = np.array([1.0, 2.0, 2.0, 1.0])[:, None]
 
     def __init__(self, n: int) -> None:
         self.n = n
-        self.cols = np.empty((5, n))  # the state, one row per component
         self.speed = np.empty((4, n))  # v of the four stages
         self.angle = np.empty((4, n))  # θ of the four stages
         self.k = np.empty((2, 4, n))  # v cos θ, v sin θ of the four stages
@@ -157,20 +213,17 @@ class RK4Scratch:
         self.two = np.empty((2, n))
 
 
-def rk4_step(state: np.ndarray, acc: np.ndarray, dt: float, scratch: RK4Scratch | None = None) -> np.ndarray:
-    """One RK4 step of ``state`` ``(B, N, 5)`` under the accelerations ``acc`` ``(2, B·N)`` of
-    :func:`accelerations`: :func:`~sync_formation_env.dynamics.integrate` (``"rk4"``), bit for bit — the
-    same stage values and sums (``dynamics._step_rk4``), computed on contiguous rows, with the four stages'
-    angles stacked (two trigonometric calls) and the x and y sums done together.
+def rk4_rows(cols: np.ndarray, acc: np.ndarray, dt: float, scratch: RK4Scratch | None = None) -> np.ndarray:
+    """One RK4 step of the state rows ``cols`` ``(5, B·N)`` under the acceleration rows ``acc`` ``(2, B·N)``:
+    :func:`~sync_formation_env.dynamics.integrate` (``"rk4"``), bit for bit — the same stage values and sums
+    as ``dynamics._step_rk4``, with the four stages' angles stacked (two trigonometric calls) and the x and y
+    sums done together.
 
     :param scratch: reusable scratch rows for ``B·N`` robots (default: fresh ones).
-    :returns: the new state, a new C-contiguous array.
+    :returns: the new state rows, a new array.
     """
-    B, N, dim = state.shape
-    sc = scratch if scratch is not None else RK4Scratch(B * N)
+    sc = scratch if scratch is not None else RK4Scratch(cols.shape[1])
     h, sixth = 0.5 * dt, dt / 6.0
-    cols = sc.cols
-    cols[...] = state.reshape(B * N, dim).T
     theta, v, w = cols[THETA], cols[V], cols[OMEGA]
     v_dot, w_dot = acc[0], acc[1]
     speed, angle, yaw = sc.speed, sc.angle, sc.yaw
@@ -199,7 +252,7 @@ def rk4_step(state: np.ndarray, acc: np.ndarray, dt: float, scratch: RK4Scratch 
     xy += k[:, 2]
     xy += k[:, 3]
     xy *= sixth
-    new = np.empty((dim, B * N))
+    new = np.empty(cols.shape)
     np.add(cols[0:2], xy, out=new[0:2])
     two = sc.two
     turn = new[THETA]
@@ -216,11 +269,11 @@ def rk4_step(state: np.ndarray, acc: np.ndarray, dt: float, scratch: RK4Scratch 
     rates += acc
     rates *= sixth
     rates += cols[V : OMEGA + 1]
-    return np.ascontiguousarray(new.T).reshape(B, N, dim)
+    return new
 
 
 def lagrange_multipliers(state: np.ndarray, torque: np.ndarray, acc: np.ndarray, p: PhysicalParams) -> np.ndarray:
-    """:func:`~sync_formation_env.dynamics.lagrange_multipliers` from the rows of :func:`accelerations`, bit for bit."""
+    """:func:`~sync_formation_env.dynamics.lagrange_multipliers` from the acceleration rows ``(2, B·N)``, bit for bit."""
     B, N = state.shape[:2]
     out = np.empty((B, N, 3))
     np.multiply(p.m, state[..., V], out=out[..., 0])

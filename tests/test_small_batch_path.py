@@ -21,6 +21,7 @@ from sync_formation_env.formation import (
 )
 from sync_formation_env.procedural import generate_formation
 from sync_formation_env.sensing import SensingSpec
+from sync_formation_env.velocity import velocity_loop_torque
 
 EVENTS = EventSpec(
     families=(EventFamily("kick", (50.0, 200.0)), EventFamily("wheel_fault", (0.3, 0.6)), EventFamily("frozen")),
@@ -173,22 +174,29 @@ def test_bad_action_raises_and_the_environment_stays_usable():
 def test_kernels_equal_the_reference_on_extreme_states():
     rng = np.random.default_rng(2)
     cfg = make_config("asymmetric")
-    p = cfg.robot.broadcast(2, cfg.n_robots)
-    state = rng.normal(0, 3, (2, cfg.n_robots, 5))
+    B, N = 2, cfg.n_robots
+    p = cfg.robot.broadcast(B, N)
+    rows = fastpath.RowParams(p, p)
+    state = rng.normal(0, 3, (B, N, 5))
     state[0, 1, 2] = 1e6
     state[1, 2, 3] = np.inf
     state[1, 0, 4] = np.nan
-    torque = rng.normal(0, 40, (2, cfg.n_robots, 2))
+    torque = rng.normal(0, 40, (B, N, 2))
+    command = rng.normal(0, 3, (B, N, 2))
     with np.errstate(all="ignore"):
-        acc = fastpath.accelerations(torque, p)
+        acc = fastpath.accelerations(fastpath.to_rows(torque), rows)
         v_dot, w_dot = accelerations(torque, p)
         _same(acc, np.stack([v_dot.reshape(-1), w_dot.reshape(-1)]), "accelerations")
-        _same(fastpath.rk4_step(state, acc, 0.005), integrate(state, torque, p, 0.005), "rk4")
+        new = fastpath.rk4_rows(fastpath.to_rows(state), acc, 0.005)
+        _same(fastpath.from_rows(new, B, N), integrate(state, torque, p, 0.005), "rk4")
         _same(
             fastpath.lagrange_multipliers(state, torque, acc, p),
             lagrange_multipliers(state, torque, v_dot, w_dot, p),
             "lagrange",
         )
+        for limit in (50.0, math.inf):
+            tau = fastpath.velocity_loop_torque(fastpath.to_rows(state), fastpath.to_rows(command), rows, 20.0, limit)
+            _same(fastpath.from_rows(tau, B, N), velocity_loop_torque(state, command, p, 20.0, limit), f"velocity {limit}")
 
 
 def test_formation_table_rows_equal_single_evaluations():
