@@ -164,7 +164,9 @@ def _aec(s: BenchSettings) -> tuple[Callable[[int], None], int]:
     def step(n: int) -> None:
         if not env.agents:
             env.reset()
-        env.step(pool[n % _POOL])
+        agent = env.agent_selection
+        done = env.terminations[agent] or env.truncations[agent]  # a finished agent steps with None (AEC API)
+        env.step(None if done else pool[n % _POOL])
 
     return step, len(env.possible_agents)
 
