@@ -152,11 +152,14 @@ def _pettingzoo(s: BenchSettings) -> Callable[[int], None]:
     return step
 
 
-def _aec(s: BenchSettings) -> tuple[Callable[[int], None], int]:
-    """A step function of the AEC face (one agent's action per call) and the number of agents."""
+def _aec(s: BenchSettings, max_cycles: int | None = None) -> tuple[Callable[[int], None], int]:
+    """A step function of the AEC face (one agent's action per call) and the number of agents.
+
+    :param max_cycles: episode length in environment steps (default: the scenario's).
+    """
     from sync_formation_env.sync_formation_v0 import env as aec_env
 
-    env = aec_env(scenario="paper")
+    env = aec_env(scenario="paper", max_cycles=max_cycles)
     env.reset(seed=s.seed)
     rng = np.random.default_rng(s.seed)
     pool = rng.uniform(-1, 1, (_POOL, 2)).astype(np.float32)

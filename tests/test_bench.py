@@ -20,6 +20,12 @@ def test_bench_smoke(tmp_path, capsys):
     assert "| 3 |" in capsys.readouterr().out
 
 
+def test_bench_aec_loop_runs_through_episode_ends():
+    step, n_agents = bench._aec(bench.BenchSettings(), max_cycles=3)
+    for k in range(n_agents * 10):  # three episodes and more: finished agents step with None
+        step(k)
+
+
 def test_bench_settings_validation():
     with pytest.raises(ValueError, match="sizes"):
         bench.BenchSettings(sizes=(0,))
