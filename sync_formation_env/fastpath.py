@@ -55,7 +55,7 @@ __all__ = [
 ]  # fmt: skip
 
 #: the largest ``B·N`` (robots stepped together) for which the engine takes the fast path
-FAST_PATH_MAX_ROBOTS = 64
+FAST_PATH_MAX_ROBOTS = 256
 
 _SCHEDULES = (Constant, ExponentialApproach, Sinusoid)
 _CENTRES = (FixedCentre, LineCentre, CircleCentre, LemniscateCentre)

@@ -107,6 +107,13 @@ def test_fast_path_equals_reference_batched(name):
     _run_pair(CONFIGS[name](), 3, 70, scale=1.5, seed=3)
 
 
+def test_fast_path_equals_reference_at_its_largest_batch():
+    cfg = CONFIGS["error_bound"]()  # environments end at different steps: the formation rows span blocks
+    B = fastpath.FAST_PATH_MAX_ROBOTS // cfg.n_robots
+    fast, _ = _run_pair(cfg, B, 30, scale=1.5, seed=9)
+    assert fast.fast_path and len(set(fast.step_count.tolist())) > 1
+
+
 def test_non_finite_state_takes_the_reference_tail():
     cfg = make_config("paper", torque_limit=math.inf, action_mode="physical", max_position_error=math.inf)
     fast, ref = Engine(cfg, 1, fast_path=True), Engine(cfg, 1, fast_path=False)
