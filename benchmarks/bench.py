@@ -46,9 +46,31 @@ import numpy as np
 
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.engine import Engine
-from sync_formation_env.env import SyncFormationEnv
 from sync_formation_env.scenarios import make_config
 from sync_formation_env.vector import BatchedEnv
+
+if __package__:
+    from .single_env import (
+        MPE2_SPREAD_MODULES,
+        POOL,
+        TASK_ID,
+        aec_step,
+        mpe2_spread_module,
+        mpe2_step,
+        pettingzoo_step,
+        task_step,
+    )  # fmt: skip
+else:  # run as a script by path (benchmarks.bench_compare): this file's folder is first on the path
+    from single_env import (  # type: ignore[no-redef]
+        MPE2_SPREAD_MODULES,
+        POOL,
+        TASK_ID,
+        aec_step,
+        mpe2_spread_module,
+        mpe2_step,
+        pettingzoo_step,
+        task_step,
+    )  # fmt: skip
 
 try:  # bench.py also runs as a script by path (benchmarks.bench_compare), under another checkout's package root
     from benchmarks import cpu_model
@@ -58,13 +80,10 @@ except ImportError:  # that checkout's benchmarks package predates cpu_model
         return platform.processor() or platform.machine()
 
 
-__all__ = ["BenchSettings", "run_benchmark", "main"]
+__all__ = ["BenchSettings", "ENGINE_B1_BEFORE", "MPE2_SPREAD_MODULES", "mpe2_spread_module", "run_benchmark", "main"]
 
-_POOL = 64  # pre-drawn random action sets, cycled
 #: the engine's robot-steps/s at B = 1 before the small-batch fast path (issue #33; 2-core AMD EPYC, shared)
 ENGINE_B1_BEFORE = 9.5e3
-#: the task environment timed beside MPE2 (velocity interface, 50 ms control)
-TASK_ID = "paper-vel-50ms-v0"
 
 
 @dataclass(frozen=True)
@@ -136,62 +155,6 @@ def _best_rate(
 
 
 # --- this project ------------------------------------------------------------------------------
-def _pettingzoo(s: BenchSettings) -> Callable[[int], None]:
-    """A step function of the PettingZoo environment (random actions, reset at episode end)."""
-    env = SyncFormationEnv("paper")
-    env.reset(seed=s.seed)
-    rng = np.random.default_rng(s.seed)
-    pool = rng.uniform(-1, 1, (_POOL, env.config.n_robots, 2)).astype(np.float32)
-    pool_dicts = [{a: pool[p, i] for i, a in enumerate(env.possible_agents)} for p in range(_POOL)]
-
-    def step(n: int) -> None:
-        if not env.agents:
-            env.reset()
-        env.step(pool_dicts[n % _POOL])
-
-    return step
-
-
-def _aec(s: BenchSettings, max_cycles: int | None = None) -> tuple[Callable[[int], None], int]:
-    """A step function of the AEC face (one agent's action per call) and the number of agents.
-
-    :param max_cycles: episode length in environment steps (default: the scenario's).
-    """
-    from sync_formation_env.sync_formation_v0 import env as aec_env
-
-    env = aec_env(scenario="paper", max_cycles=max_cycles)
-    env.reset(seed=s.seed)
-    rng = np.random.default_rng(s.seed)
-    pool = rng.uniform(-1, 1, (_POOL, 2)).astype(np.float32)
-
-    def step(n: int) -> None:
-        if not env.agents:
-            env.reset()
-        agent = env.agent_selection
-        done = env.terminations[agent] or env.truncations[agent]  # a finished agent steps with None (AEC API)
-        env.step(None if done else pool[n % _POOL])
-
-    return step, len(env.possible_agents)
-
-
-def _task(s: BenchSettings) -> Callable[[int], None]:
-    """A step function of the parallel environment of :data:`TASK_ID` (random actions, reset at episode end)."""
-    from sync_formation_env.tasks import make_task
-
-    env = make_task(TASK_ID).parallel_env()
-    env.reset(seed=s.seed)
-    rng = np.random.default_rng(s.seed)
-    agents = list(env.possible_agents)
-    pool = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in agents} for _ in range(_POOL)]
-
-    def step(n: int) -> None:
-        if not env.agents:
-            env.reset(seed=s.seed + n)
-        env.step(pool[n % _POOL])
-
-    return step
-
-
 def _engine_paths(res: Results, s: BenchSettings) -> None:
     """The engine at B = 1 on its reference path and on the fast path, windows alternating."""
     cfg = make_config("paper")
@@ -209,7 +172,7 @@ def _engine_paths(res: Results, s: BenchSettings) -> None:
 
 
 def _actions(B: int, N: int, s: BenchSettings) -> np.ndarray:
-    return np.random.default_rng(s.seed).uniform(-1, 1, (min(_POOL, max(2, 4096 // B)), B, N, 2))
+    return np.random.default_rng(s.seed).uniform(-1, 1, (min(POOL, max(2, 4096 // B)), B, N, 2))
 
 
 def _engine(B: int, s: BenchSettings) -> float:
@@ -284,42 +247,6 @@ def _peak_mib(B: int) -> float:
 
 
 # --- reference simulators ----------------------------------------------------------------------
-#: MPE2's simple_spread modules, newest first (mpe2 1.2 renamed simple_spread_v3 to simple_spread_v4)
-MPE2_SPREAD_MODULES = ("simple_spread_v4", "simple_spread_v3")
-
-
-def mpe2_spread_module() -> Any | None:
-    """The newest ``simple_spread`` module of the installed MPE2 (:data:`MPE2_SPREAD_MODULES`), ``None`` if absent."""
-    import importlib
-
-    for name in MPE2_SPREAD_MODULES:
-        try:
-            return importlib.import_module(f"mpe2.{name}")
-        except ImportError:
-            continue
-    return None
-
-
-def _mpe2(s: BenchSettings) -> Callable[[int], None] | None:
-    """A step function of MPE2's simple_spread (N = 4, continuous), or ``None`` if not installed."""
-    spread = mpe2_spread_module()
-    if spread is None:
-        return None
-    env = spread.parallel_env(N=4, continuous_actions=True, max_cycles=25)
-    env.reset(seed=s.seed)
-    rng = np.random.default_rng(s.seed)
-    agents = list(env.possible_agents)
-    shape = env.action_space(agents[0]).shape
-    pool = [{a: rng.uniform(0, 1, shape).astype(np.float32) for a in agents} for _ in range(_POOL)]
-
-    def step(n: int) -> None:
-        if not env.agents:
-            env.reset()
-        env.step(pool[n % _POOL])
-
-    return step
-
-
 def _vmas(B: int, s: BenchSettings) -> float | None:
     try:
         import torch
@@ -379,10 +306,10 @@ def run_benchmark(s: BenchSettings) -> Results:
 
 def _single_env_pair(res: Results, s: BenchSettings) -> None:
     """PettingZoo, MPE2, AEC and task windows alternate, so that all see the same machine load."""
-    pz = _pettingzoo(s)
-    mpe = _mpe2(s) if s.references else None
-    aec, n_agents = _aec(s)
-    task = _task(s)
+    pz = pettingzoo_step(s)
+    mpe = mpe2_step(s) if s.references else None
+    aec, n_agents = aec_step(s)
+    task = task_step(s)
     best_pz = best_mpe = best_aec = best_task = 0.0
     for _ in range(s.repeats):
         best_pz = max(best_pz, _best_rate(pz, 1.0, s, repeats=1))
@@ -460,8 +387,9 @@ def format_table(res: Results) -> str:
         f"MPE2 {res.notes.get('mpe2_module', 'simple_spread')} (N=4, continuous): {mpe_txt} env-steps/s",
         f"AEC env (N=4): {_fmt(res.aec_env_steps_per_s)} env-steps/s{vs_mpe(res.aec_env_steps_per_s)}; "
         f"task {TASK_ID}: {_fmt(res.task_env_steps_per_s)} env-steps/s{vs_mpe(res.task_env_steps_per_s)}",
-        f"engine B=1: fast path {_fmt(fast)} robot-steps/s, reference path {_fmt(ref)} (same run: "
-        f"{fast / ref:.2f}×)" if fast and ref else "engine B=1: n/a",
+        f"engine B=1: fast path {_fmt(fast)} robot-steps/s, reference path {_fmt(ref)} (same run: {fast / ref:.2f}×)"
+        if fast and ref
+        else "engine B=1: n/a",
         f"engine B=1 before the fast path (issue #33, 2-core AMD EPYC): {_fmt(ENGINE_B1_BEFORE)} robot-steps/s; "
         f"this run's table: {_fmt(res.engine_robot_steps_per_s.get(1))}",
     ]
@@ -481,7 +409,7 @@ def core_rates(s: BenchSettings) -> dict[str, Any]:
     out: dict[str, Any] = {"package": str(Path(sync_formation_env.__file__).resolve().parent)}
     out["engine"] = {B: _engine(B, s) for B in s.sizes}
     out["batched_autoreset"] = {B: _batched_autoreset(B, s) for B in s.sizes}
-    out["pettingzoo"] = {1: _best_rate(_pettingzoo(s), 1.0, s)}
+    out["pettingzoo"] = {1: _best_rate(pettingzoo_step(s), 1.0, s)}
     return out
 
 

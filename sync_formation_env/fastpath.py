@@ -299,7 +299,9 @@ class Evaluation(NamedTuple):
     terms: RewardTerms  #: the weighted reward terms, (B, N) each
     errors: FormationErrors
     error_norm: np.ndarray  #: ‖e_i‖, (B, N)
-    term_block: np.ndarray  #: (4, B, N): the memory of ``terms`` (total, position, sync, effort), for one finiteness check
+    term_block: (
+        np.ndarray
+    )  #: (4, B, N): the memory of ``terms`` (total, position, sync, effort), for one finiteness check
 
 
 _C = OBS_INDEX

@@ -21,7 +21,7 @@ def test_bench_smoke(tmp_path, capsys):
 
 
 def test_bench_aec_loop_runs_through_episode_ends():
-    step, n_agents = bench._aec(bench.BenchSettings(), max_cycles=3)
+    step, n_agents = bench.aec_step(bench.BenchSettings(), max_cycles=3)
     for k in range(n_agents * 10):  # three episodes and more: finished agents step with None
         step(k)
 
@@ -106,6 +106,17 @@ def test_the_mpe2_reference_is_found_under_its_current_module_name(monkeypatch):
     assert bench.mpe2_spread_module() is None
     monkeypatch.undo()
     if importlib.util.find_spec("mpe2") is not None:  # installed (the bench extra): the real module steps
-        step = bench._mpe2(bench.BenchSettings(sizes=(1,), seconds=0.01, repeats=1))
+        step = bench.mpe2_step(bench.BenchSettings(sizes=(1,), seconds=0.01, repeats=1))
         assert step is not None
         step(0)
+
+
+def test_profile_step_splits_a_step_into_parts(capsys):
+    from benchmarks import profile_step
+
+    fast = profile_step.profile_parts(steps=40, fast_path=True)
+    ref = profile_step.profile_parts(steps=40, fast_path=False)
+    assert "errors + observation (fused)" in fast and "observation" in ref and "observation" not in fast
+    assert all(fast[k] >= 0 for k in fast if k != "rest") and fast["whole step"] > 0 and ref["whole step"] > 0
+    profile_step.main(["--steps", "20"])
+    assert "| formation |" in capsys.readouterr().out

@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sync_formation_env import Engine, EnvConfig, make_config, parallel_env
-from sync_formation_env import fastpath
+from sync_formation_env import Engine, EnvConfig, fastpath, make_config, parallel_env
 from sync_formation_env.config import RewardWeights
 from sync_formation_env.dynamics import accelerations, integrate, lagrange_multipliers
 from sync_formation_env.events import EventFamily, EventSpec
@@ -37,7 +36,10 @@ CONFIGS = {
         init_position_noise=0.3,
         init_heading_noise=0.5,
         formation=FormationSpec(
-            power=Sinusoid(1.5, 0.8, 3.0), a=Sinusoid(3.0, 0.5, 2.0), b=2.0, centre=CircleCentre(),
+            power=Sinusoid(1.5, 0.8, 3.0),
+            a=Sinusoid(3.0, 0.5, 2.0),
+            b=2.0,
+            centre=CircleCentre(),
             phi=make_config("asymmetric").formation.phi,
         ),
     ),  # fmt: skip
@@ -51,9 +53,12 @@ CONFIGS = {
     ),
     "procedural": lambda: generate_formation(1_000_003),
     "procedural_line": lambda: make_config(
-        generate_formation(1_000_011), formation=FormationSpec(power=ExponentialApproach(2.0, 1.0, 0.5), centre=LineCentre())
+        generate_formation(1_000_011),
+        formation=FormationSpec(power=ExponentialApproach(2.0, 1.0, 0.5), centre=LineCentre()),
     ),
-    "lemniscate_frame_skip": lambda: make_config("paper", formation=FormationSpec(centre=LemniscateCentre()), frame_skip=3),
+    "lemniscate_frame_skip": lambda: make_config(
+        "paper", formation=FormationSpec(centre=LemniscateCentre()), frame_skip=3
+    ),
     "error_bound": lambda: make_config("paper", max_position_error=0.05, reward=RewardWeights.bounded()),
     "unlimited_torque": lambda: make_config("paper", torque_limit=math.inf, action_mode="physical"),
 }
@@ -203,7 +208,9 @@ def test_kernels_equal_the_reference_on_extreme_states():
         )
         for limit in (50.0, math.inf):
             tau = fastpath.velocity_loop_torque(fastpath.to_rows(state), fastpath.to_rows(command), rows, 20.0, limit)
-            _same(fastpath.from_rows(tau, B, N), velocity_loop_torque(state, command, p, 20.0, limit), f"velocity {limit}")
+            _same(
+                fastpath.from_rows(tau, B, N), velocity_loop_torque(state, command, p, 20.0, limit), f"velocity {limit}"
+            )
 
 
 def test_formation_table_rows_equal_single_evaluations():
