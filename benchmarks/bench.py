@@ -3,6 +3,8 @@
 What it measures (the ``paper`` scenario: N = 4 robots, RK4, dt = 5 ms, no frame skip):
 
 * the PettingZoo ``parallel_env``: environment steps per second with random actions (dicts in and out);
+  its AEC face (``sync_formation_v0.env()``, one agent per call) and the parallel environment of the task
+  ``paper-vel-50ms-v0`` (velocity interface, 50 ms control: ten physics steps per environment step);
 * the batched engine (:class:`~sync_formation_env.engine.Engine`, the whole step: physics,
   formation, errors, observations, rewards) and :class:`~sync_formation_env.vector.BatchedEnv`
   (plus auto-reset and episode statistics): robot-steps per second for each ``B``;
@@ -17,7 +19,10 @@ Two versions of the environment package are compared in one sitting by :mod:`ben
 
 Each number is the best of ``--repeats`` timed windows of ``--seconds`` each (the best, because other
 processes on a shared machine only ever slow a run down). The PettingZoo and MPE2 windows alternate,
-so that the ratio of the two is taken under the same load. VMAS runs last (torch's worker threads
+so that the ratio of the two is taken under the same load (the AEC face and the task environment
+alternate with them too). The engine at ``B = 1`` is also timed on its reference path
+(``Engine(..., fast_path=False)``, the kernels every large batch uses), in alternation with the fast
+path the engine chooses by itself, and compared with :data:`ENGINE_B1_BEFORE`. VMAS runs last (torch's worker threads
 must not compete with the numpy measurements) and gets the better of torch's default thread count
 and one thread. Random actions are drawn beforehand, so their cost is not counted for any simulator.
 """
@@ -41,9 +46,31 @@ import numpy as np
 
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.engine import Engine
-from sync_formation_env.env import SyncFormationEnv
 from sync_formation_env.scenarios import make_config
 from sync_formation_env.vector import BatchedEnv
+
+if __package__:
+    from .single_env import (
+        MPE2_SPREAD_MODULES,
+        POOL,
+        TASK_ID,
+        aec_step,
+        mpe2_spread_module,
+        mpe2_step,
+        pettingzoo_step,
+        task_step,
+    )  # fmt: skip
+else:  # run as a script by path (benchmarks.bench_compare): this file's folder is first on the path
+    from single_env import (  # type: ignore[no-redef]
+        MPE2_SPREAD_MODULES,
+        POOL,
+        TASK_ID,
+        aec_step,
+        mpe2_spread_module,
+        mpe2_step,
+        pettingzoo_step,
+        task_step,
+    )  # fmt: skip
 
 try:  # bench.py also runs as a script by path (benchmarks.bench_compare), under another checkout's package root
     from benchmarks import cpu_model
@@ -53,9 +80,10 @@ except ImportError:  # that checkout's benchmarks package predates cpu_model
         return platform.processor() or platform.machine()
 
 
-__all__ = ["BenchSettings", "run_benchmark", "main"]
+__all__ = ["BenchSettings", "ENGINE_B1_BEFORE", "MPE2_SPREAD_MODULES", "mpe2_spread_module", "run_benchmark", "main"]
 
-_POOL = 64  # pre-drawn random action sets, cycled
+#: the engine's robot-steps/s at B = 1 before the small-batch fast path (issue #33; 2-core AMD EPYC, shared)
+ENGINE_B1_BEFORE = 9.5e3
 
 
 @dataclass(frozen=True)
@@ -94,6 +122,10 @@ class Results:
     machine: dict[str, Any]
     pettingzoo_env_steps_per_s: float | None = None
     mpe2_env_steps_per_s: float | None = None
+    aec_env_steps_per_s: float | None = None  #: the AEC face: agent steps/s divided by N
+    task_env_steps_per_s: float | None = None  #: the parallel environment of :data:`TASK_ID`
+    engine_b1_reference_robot_steps_per_s: float | None = None  #: B = 1 on the reference path
+    engine_b1_fast_robot_steps_per_s: float | None = None  #: B = 1 on the fast path, alternating with it
     engine_robot_steps_per_s: dict[int, float] = field(default_factory=dict)
     batched_env_robot_steps_per_s: dict[int, float] = field(default_factory=dict)
     sb3_vecenv_slot_steps_per_s: dict[int, float] = field(default_factory=dict)
@@ -123,24 +155,24 @@ def _best_rate(
 
 
 # --- this project ------------------------------------------------------------------------------
-def _pettingzoo(s: BenchSettings) -> Callable[[int], None]:
-    """A step function of the PettingZoo environment (random actions, reset at episode end)."""
-    env = SyncFormationEnv("paper")
-    env.reset(seed=s.seed)
-    rng = np.random.default_rng(s.seed)
-    pool = rng.uniform(-1, 1, (_POOL, env.config.n_robots, 2)).astype(np.float32)
-    pool_dicts = [{a: pool[p, i] for i, a in enumerate(env.possible_agents)} for p in range(_POOL)]
-
-    def step(n: int) -> None:
-        if not env.agents:
-            env.reset()
-        env.step(pool_dicts[n % _POOL])
-
-    return step
+def _engine_paths(res: Results, s: BenchSettings) -> None:
+    """The engine at B = 1 on its reference path and on the fast path, windows alternating."""
+    cfg = make_config("paper")
+    pool = _actions(1, cfg.n_robots, s)
+    steps = []
+    for fast in (False, True):
+        eng = Engine(cfg, 1, fast_path=fast)
+        eng.reset([np.random.default_rng(0)])
+        steps.append(lambda n, eng=eng: eng.step(pool[n % len(pool)]))
+    best = [0.0, 0.0]
+    for _ in range(s.repeats):
+        for k, step in enumerate(steps):
+            best[k] = max(best[k], _best_rate(step, cfg.n_robots, s, repeats=1))
+    res.engine_b1_reference_robot_steps_per_s, res.engine_b1_fast_robot_steps_per_s = best
 
 
 def _actions(B: int, N: int, s: BenchSettings) -> np.ndarray:
-    return np.random.default_rng(s.seed).uniform(-1, 1, (min(_POOL, max(2, 4096 // B)), B, N, 2))
+    return np.random.default_rng(s.seed).uniform(-1, 1, (min(POOL, max(2, 4096 // B)), B, N, 2))
 
 
 def _engine(B: int, s: BenchSettings) -> float:
@@ -215,42 +247,6 @@ def _peak_mib(B: int) -> float:
 
 
 # --- reference simulators ----------------------------------------------------------------------
-#: MPE2's simple_spread modules, newest first (mpe2 1.2 renamed simple_spread_v3 to simple_spread_v4)
-MPE2_SPREAD_MODULES = ("simple_spread_v4", "simple_spread_v3")
-
-
-def mpe2_spread_module() -> Any | None:
-    """The newest ``simple_spread`` module of the installed MPE2 (:data:`MPE2_SPREAD_MODULES`), ``None`` if absent."""
-    import importlib
-
-    for name in MPE2_SPREAD_MODULES:
-        try:
-            return importlib.import_module(f"mpe2.{name}")
-        except ImportError:
-            continue
-    return None
-
-
-def _mpe2(s: BenchSettings) -> Callable[[int], None] | None:
-    """A step function of MPE2's simple_spread (N = 4, continuous), or ``None`` if not installed."""
-    spread = mpe2_spread_module()
-    if spread is None:
-        return None
-    env = spread.parallel_env(N=4, continuous_actions=True, max_cycles=25)
-    env.reset(seed=s.seed)
-    rng = np.random.default_rng(s.seed)
-    agents = list(env.possible_agents)
-    shape = env.action_space(agents[0]).shape
-    pool = [{a: rng.uniform(0, 1, shape).astype(np.float32) for a in agents} for _ in range(_POOL)]
-
-    def step(n: int) -> None:
-        if not env.agents:
-            env.reset()
-        env.step(pool[n % _POOL])
-
-    return step
-
-
 def _vmas(B: int, s: BenchSettings) -> float | None:
     try:
         import torch
@@ -286,7 +282,10 @@ def _vmas(B: int, s: BenchSettings) -> float | None:
 def run_benchmark(s: BenchSettings) -> Results:
     """Run every measurement (with a progress bar when ``tqdm`` is installed)."""
     res = Results(settings=asdict(s), machine=_machine())
-    tasks: list[tuple[str, Callable[[], None]]] = [("pettingzoo vs mpe2", lambda: _single_env_pair(res, s))]
+    tasks: list[tuple[str, Callable[[], None]]] = [
+        ("pettingzoo vs mpe2", lambda: _single_env_pair(res, s)),
+        ("engine B=1 paths", lambda: _engine_paths(res, s)),
+    ]
     for B in s.sizes:
         tasks.append((f"engine B={B}", lambda B=B: res.engine_robot_steps_per_s.__setitem__(B, _engine(B, s))))
         tasks.append((f"batched B={B}", lambda B=B: res.batched_env_robot_steps_per_s.__setitem__(B, _batched(B, s))))
@@ -306,16 +305,22 @@ def run_benchmark(s: BenchSettings) -> Results:
 
 
 def _single_env_pair(res: Results, s: BenchSettings) -> None:
-    """PettingZoo and MPE2 windows alternate, so that both see the same machine load."""
-    pz = _pettingzoo(s)
-    mpe = _mpe2(s) if s.references else None
-    best_pz, best_mpe = 0.0, 0.0
+    """PettingZoo, MPE2, AEC and task windows alternate, so that all see the same machine load."""
+    pz = pettingzoo_step(s)
+    mpe = mpe2_step(s) if s.references else None
+    aec, n_agents = aec_step(s)
+    task = task_step(s)
+    best_pz = best_mpe = best_aec = best_task = 0.0
     for _ in range(s.repeats):
         best_pz = max(best_pz, _best_rate(pz, 1.0, s, repeats=1))
         if mpe is not None:
             best_mpe = max(best_mpe, _best_rate(mpe, 1.0, s, repeats=1))
+        best_aec = max(best_aec, _best_rate(aec, 1.0 / n_agents, s, repeats=1))
+        best_task = max(best_task, _best_rate(task, 1.0, s, repeats=1))
     res.pettingzoo_env_steps_per_s = best_pz
     res.mpe2_env_steps_per_s = best_mpe if mpe is not None else None
+    res.aec_env_steps_per_s = best_aec
+    res.task_env_steps_per_s = best_task
     if mpe is not None:
         res.notes["mpe2_module"] = mpe2_spread_module().__name__.split(".")[-1]
 
@@ -371,11 +376,22 @@ def format_table(res: Results) -> str:
         )
     pz, mpe = res.pettingzoo_env_steps_per_s, res.mpe2_env_steps_per_s
     mpe_txt = _fmt(mpe) if mpe else res.notes.get("mpe2", "n/a")
-    ratio = f" ({pz / mpe:.2f}× MPE2)" if pz and mpe else ""
+
+    def vs_mpe(x: float | None) -> str:
+        return f" ({x / mpe:.2f}× MPE2)" if x and mpe else ""
+
+    ref, fast = res.engine_b1_reference_robot_steps_per_s, res.engine_b1_fast_robot_steps_per_s
     lines += [
         "",
-        f"PettingZoo parallel_env (N=4, RK4): {_fmt(pz)} env-steps/s{ratio}; "
+        f"PettingZoo parallel_env (N=4, RK4): {_fmt(pz)} env-steps/s{vs_mpe(pz)}; "
         f"MPE2 {res.notes.get('mpe2_module', 'simple_spread')} (N=4, continuous): {mpe_txt} env-steps/s",
+        f"AEC env (N=4): {_fmt(res.aec_env_steps_per_s)} env-steps/s{vs_mpe(res.aec_env_steps_per_s)}; "
+        f"task {TASK_ID}: {_fmt(res.task_env_steps_per_s)} env-steps/s{vs_mpe(res.task_env_steps_per_s)}",
+        f"engine B=1: fast path {_fmt(fast)} robot-steps/s, reference path {_fmt(ref)} (same run: {fast / ref:.2f}×)"
+        if fast and ref
+        else "engine B=1: n/a",
+        f"engine B=1 before the fast path (issue #33, 2-core AMD EPYC): {_fmt(ENGINE_B1_BEFORE)} robot-steps/s; "
+        f"this run's table: {_fmt(res.engine_robot_steps_per_s.get(1))}",
     ]
     lines += [f"note ({k}): {v}" for k, v in res.notes.items()]
     return "\n".join(lines)
@@ -393,7 +409,7 @@ def core_rates(s: BenchSettings) -> dict[str, Any]:
     out: dict[str, Any] = {"package": str(Path(sync_formation_env.__file__).resolve().parent)}
     out["engine"] = {B: _engine(B, s) for B in s.sizes}
     out["batched_autoreset"] = {B: _batched_autoreset(B, s) for B in s.sizes}
-    out["pettingzoo"] = {1: _best_rate(_pettingzoo(s), 1.0, s)}
+    out["pettingzoo"] = {1: _best_rate(pettingzoo_step(s), 1.0, s)}
     return out
 
 
