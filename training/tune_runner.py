@@ -172,7 +172,8 @@ def run_trials(
     :param resume: restore an existing experiment of this name (finished trials are not run again).
     :param verbose: Tune's progress output (0 silent, 1 status table, 2 trial results).
     :returns: one result row per trial (sorted by run name): the tags, scenario, algo, mode, seed,
-        robot-steps, training wall time and the :data:`RESULT_METRICS` of the evaluation.
+        robot-steps, training wall time, the Ray node that ran it (``node_id``) and the
+        :data:`RESULT_METRICS` of the evaluation.
     :raises ValueError: an empty list, duplicate run names, or an experiment folder of other trials.
     """
     trials = list(trials)

@@ -119,13 +119,19 @@ def evaluate_run(run_dir: Path, cfg: TrainConfig, spec: EvalSpec) -> dict[str, f
 
 
 def _result_row(trial: Trial, run: Path, metrics: dict[str, float], robot_steps: int | None = None) -> dict[str, Any]:
-    """A trial's result row; ``robot_steps`` given: an intermediate report (training not finished)."""
+    """A trial's result row; ``robot_steps`` given: an intermediate report (training not finished).
+
+    ``node_id`` is the Ray node that ran the trial (on a cluster: which machine trained it).
+    """
+    import ray
+
     cfg = trial.config
     summary = json.loads((run / "summary.json").read_text()) if robot_steps is None else {}
     steps = summary.get("timesteps", 0) if robot_steps is None else robot_steps
     return {"name": cfg.name, "run_dir": str(run.resolve()), **trial.tags, "scenario": cfg.scenario, "algo": cfg.algo,
             "mode": cfg.mode, "seed": cfg.seed, "robot_steps": int(steps), "train_wall_s": summary.get("wall_s"),
-            "finished": robot_steps is None, **metrics}  # fmt: skip
+            "finished": robot_steps is None, "node_id": ray.get_runtime_context().get_node_id(),
+            **metrics}  # fmt: skip
 
 
 def _make_report_callback(trial: Trial, tune: Any) -> Any:
