@@ -10,18 +10,8 @@ import pytest
 pytest.importorskip("scipy", reason="the exact oracle needs scipy (the 'all' extra)")
 
 from baselines import make_policy  # noqa: E402
-from evaluation.oracle_exact import (  # noqa: E402
-    OpenLoopThenLaw,
-    Tolerance,
-    convergence_summary,
-    cost_and_gradient,
-    episode_problem,
-    main,
-    model_positions,
-    optimise,
-    projected_gradient,
-    replay,
-)
+from evaluation.oracle_exact import OpenLoopThenLaw, convergence_summary, episode_problem, main, optimise, replay  # noqa: E402
+from evaluation.oracle_solver import Tolerance, cost_and_gradient, model_positions, projected_gradient  # noqa: E402
 from evaluation.rollout import run_episodes  # noqa: E402
 from sync_formation_env.tasks import make_task  # noqa: E402
 
