@@ -6,7 +6,7 @@ What it measures (the ``paper`` scenario: N = 4 robots, RK4, dt = 5 ms, no frame
 * the batched engine (:class:`~sync_formation_env.engine.Engine`, the whole step: physics,
   formation, errors, observations, rewards) and :class:`~sync_formation_env.vector.BatchedEnv`
   (plus auto-reset and episode statistics): robot-steps per second for each ``B``;
-* the stable-baselines3 VecEnv (``training.vec_env``, one slot per robot): slot-steps per second;
+* the stable-baselines3 VecEnv (``training.sb3.vec_env``, one slot per robot): slot-steps per second;
 * the reference controller's cost per step, if ``baselines.make_policy`` exists;
 * reference points measured in the same run when installed: MPE2 ``simple_spread_v4`` (``_v3`` before mpe2 1.2; N = 4,
   continuous actions, one environment) and VMAS ``navigation`` (4 agents, its default collisions and
@@ -174,7 +174,7 @@ def _batched_autoreset(B: int, s: BenchSettings, episode_steps: int = 200) -> fl
 
 def _sb3(B: int, s: BenchSettings) -> float | None:
     try:
-        from training.vec_env import make_vec_env
+        from training.sb3.vec_env import make_vec_env
     except ImportError:
         return None
     venv = make_vec_env(B, "paper")

@@ -32,8 +32,8 @@ def measure(task: str, num_envs: int, steps: int, n_steps: int, batch_size: int,
     from stable_baselines3.ppo import PPO
 
     from training.config import TrainConfig
+    from training.sb3.vec_env import SyncFormationVecEnv
     from training.train import train
-    from training.vec_env import SyncFormationVecEnv
 
     timers = {"env": 0.0, "update": 0.0}
     orig_step, orig_train = SyncFormationVecEnv.step_wait, PPO.train

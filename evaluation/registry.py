@@ -98,8 +98,8 @@ class CallablePolicy:
 ENTRY_POINT_GROUP = "sync_formation_env.policy_loaders"
 #: this distribution's loaders (``pyproject.toml``'s entry points), used where its installed metadata has none
 DEFAULT_LOADERS: dict[str, str] = {
-    "zip": "training.model_policy:load_model_policy",
-    "mappo": "training.mappo_policy:load_mappo_policy",
+    "zip": "training.sb3.model_policy:load_model_policy",
+    "mappo": "training.mappo.policy:load_mappo_policy",
 }
 _OWN_LOADERS = dict(DEFAULT_LOADERS)  # the loaders whose files this module knows how to check
 #: what to install for each of this distribution's loaders

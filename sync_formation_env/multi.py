@@ -4,7 +4,7 @@ The engine steps ``B`` environments that share one :class:`~sync_formation_env.c
 A task that trains on many formations at once (the procedural task of :mod:`sync_formation_env.tasks`)
 needs environments with different formations side by side: :class:`ConcatBatchedEnv` holds one
 :class:`~sync_formation_env.vector.BatchedEnv` per setting and concatenates their arrays along the
-batch axis, so that :class:`training.vec_env.SyncFormationVecEnv` (or any user of the
+batch axis, so that :class:`training.sb3.vec_env.SyncFormationVecEnv` (or any user of the
 :class:`~sync_formation_env.vector.BatchedEnvLike` interface) sees ``sum(B_k)`` environments.
 
 All parts must have the same number of robots and the same action box. Their observation bounds

@@ -20,7 +20,7 @@ velocity (along the left normal, which turns round too) changes sign as well.
 
 So for a task that has the symmetry, an optimal policy can be chosen equivariant,
 ``π(M o) = M_a π(o)``, and its value function invariant: a learner that is built that way learns to
-drive backwards from what it learns driving forwards (``training.mirror_policy``). The symmetry is
+drive backwards from what it learns driving forwards (``training.sb3.mirror_policy``). The symmetry is
 exact where every robot's two wheels are alike and nothing marks the robot's front: the dynamics,
 the velocity loop, the torque limit, per-robot parameter mismatch, external forces (world frame) and
 limited grip (a lateral force limit) keep it. It is exact in distribution, not sample by sample,

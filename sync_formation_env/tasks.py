@@ -160,7 +160,7 @@ class TaskSpec:
 
 class Task:
     """One task: its settings, its seeds and its three faces (PettingZoo, batched, and — in
-    :mod:`training.vec_env` — the SB3 VecEnv).
+    :mod:`training.sb3.vec_env` — the SB3 VecEnv).
 
     :param spec: the task definition.
     :param overrides: opt-in :class:`EnvConfig` settings on top of the task's (the result is no

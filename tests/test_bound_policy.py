@@ -1,4 +1,4 @@
-"""The bounds loss on the PPO Gaussian's mean (training.bound_policy, TrainConfig.bound_loss_coef)."""
+"""The bounds loss on the PPO Gaussian's mean (training.sb3.bound_policy, TrainConfig.bound_loss_coef)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
-from training.bound_policy import BoundLossPolicy, attach_bound_loss, bound_loss  # noqa: E402
 from training.config import TrainConfig  # noqa: E402
-from training.train import _make_model, make_training_env, train  # noqa: E402
+from training.sb3.bound_policy import BoundLossPolicy, attach_bound_loss, bound_loss  # noqa: E402
+from training.sb3.train import _make_model, make_training_env, train  # noqa: E402
 
 
 def test_the_hook_adds_exactly_the_gradient_of_the_bounds_loss():

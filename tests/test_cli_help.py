@@ -19,11 +19,13 @@ OPTIONAL = {"training": "stable_baselines3", "benchmarks": "tqdm"}  # extras a p
 
 
 def _script_modules() -> list[str]:
+    """The script modules, as ``python -m`` names them (a package's ``__main__`` by the package's name)."""
     found = []
     for pkg in PACKAGES:
-        for path in sorted((ROOT / pkg).glob("*.py")):
+        for path in sorted((ROOT / pkg).rglob("*.py")):  # subpackages too (training.sb3, training.mappo)
             if re.search(r"^if __name__ == .__main__.:", path.read_text(), flags=re.M):
-                found.append(f"{pkg}.{path.stem}" if path.stem != "__main__" else pkg)
+                parts = path.relative_to(ROOT).with_suffix("").parts
+                found.append(".".join(parts[:-1] if parts[-1] == "__main__" else parts))
     return found
 
 
@@ -36,7 +38,8 @@ def _parser_of(module: str, monkeypatch) -> argparse.ArgumentParser:
     pkg = module.split(".")[0]
     if pkg in OPTIONAL:
         pytest.importorskip(OPTIONAL[pkg])
-    mod = importlib.import_module(module if "." in module else f"{module}.__main__")
+    main_file = ROOT.joinpath(*module.split("."), "__main__.py")
+    mod = importlib.import_module(f"{module}.__main__" if main_file.is_file() else module)
 
     def capture(self, *args, **kwargs):
         raise _Captured(self)
@@ -48,9 +51,8 @@ def _parser_of(module: str, monkeypatch) -> argparse.ArgumentParser:
 
 
 def test_every_script_is_found():
-    assert {"evaluation.evaluate", "training.train", "sync_formation_env", "baselines.coupling_analysis"} <= set(
-        _script_modules()
-    )
+    assert {"evaluation.evaluate", "training.train", "sync_formation_env", "baselines.coupling_analysis",
+            "training.mappo", "training.mappo.results", "training.sb3.initial_policy"} <= set(_script_modules())  # fmt: skip
 
 
 @pytest.mark.parametrize("module", _script_modules())

@@ -7,6 +7,10 @@ between modules either (a lazy cycle such as ``package/__init__`` ↔ one of its
 dependence). Imports under ``if TYPE_CHECKING:`` are left out: they are never executed, only read by type
 checkers (an option's spec names ``EnvConfig`` in its annotations, the config holds the spec). No module of the packages
 above the environment is longer than :data:`MAX_LINES`.
+
+Inside ``training``, each learner family is a subpackage (:data:`FAMILIES`): a family never imports another, and of
+``training``'s top level it imports only :data:`FAMILY_MAY_IMPORT` (the shared configuration); the top-level modules
+(the trainer of any ``TrainConfig``, the leaderboard, Ray Tune) choose between the families.
 """
 
 from __future__ import annotations
@@ -129,7 +133,7 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def test_every_package_is_parsed():
     assert {m.split(".")[0] for m in MODULE_FILES} == set(LAYERS)
-    assert "evaluation.registry" in MODULE_FILES and "training.model_policy" in MODULE_FILES
+    assert "evaluation.registry" in MODULE_FILES and "training.sb3.model_policy" in MODULE_FILES
 
 
 def test_typing_only_imports_are_not_edges_but_runtime_ones_are():
@@ -176,6 +180,63 @@ def test_the_removed_forwarders_are_gone():
         assert f"baselines.{old}" not in MODULE_FILES
     for name in ("load_policy", "register_policy_loader", "POLICY_LOADERS"):
         assert not hasattr(baselines, name)
+
+
+#: the learner families of ``training``, one subpackage each
+FAMILIES = ("training.sb3", "training.mappo")
+#: the top-level modules of ``training`` that a family may import (what every learner shares)
+FAMILY_MAY_IMPORT = frozenset({"training", "training.config"})
+#: the flat modules that 0.2 moved into the families (no forwarding module is left at the old path)
+MOVED = {
+    "training.bound_policy": "training.sb3.bound_policy", "training.initial_policy": "training.sb3.initial_policy",
+    "training.mirror_policy": "training.sb3.mirror_policy", "training.model_policy": "training.sb3.model_policy",
+    "training.residual": "training.sb3.residual", "training.residual_env": "training.sb3.residual_env",
+    "training.vec_env": "training.sb3.vec_env", "training.mappo_env": "training.mappo.env",
+    "training.mappo_policy": "training.mappo.policy", "training.mappo_results": "training.mappo.results",
+    "training.mappo_run": "training.mappo.run",
+}  # fmt: skip
+
+
+def _family(module: str) -> str | None:
+    return next((f for f in FAMILIES if module == f or module.startswith(f + ".")), None)
+
+
+def test_the_families_are_parsed():
+    for family in FAMILIES:
+        assert family in MODULE_FILES and f"{family}.train" in MODULE_FILES
+    assert "training.sb3.train" in EDGES["training.train"] and "training.mappo.run" in EDGES["training.train"]
+
+
+@pytest.mark.parametrize("module", sorted(m for m in MODULE_FILES if _family(m)))
+def test_a_family_imports_no_other_family_and_of_the_top_level_only_the_shared_configuration(module):
+    own = _family(module)
+    other = sorted(t for t in EDGES[module] if _family(t) not in (None, own))
+    assert not other, f"{module} imports {other}, of another learner family than {own!r} ({', '.join(FAMILIES)})"
+    top = sorted(t for t in EDGES[module] if t.split(".")[0] == "training" and not _family(t))
+    assert set(top) <= FAMILY_MAY_IMPORT, (
+        f"{module} imports {top}: of training's top level a family imports only {sorted(FAMILY_MAY_IMPORT)}"
+    )
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_importing_a_family_package_imports_none_of_its_modules(family):
+    """``training.mappo`` and ``training.sb3`` import nothing (the leaderboard reads ``training.mappo.policy`` without
+    torchrl, ``python -m training.train --help`` answers before torch)."""
+    assert not EDGES[family] - {"training"}, EDGES[family]
+
+
+@pytest.mark.parametrize("package", LAYERS[:3])
+def test_the_packages_below_training_never_import_it(package):
+    found = sorted(
+        {t for m, ts in EDGES.items() if m.split(".")[0] == package for t in ts if t.split(".")[0] == "training"}
+    )
+    assert not found, f"{package} imports {found}"
+
+
+def test_the_moved_modules_left_nothing_at_their_old_paths():
+    for old, new in MOVED.items():
+        assert new in MODULE_FILES and old not in MODULE_FILES, (old, new)
+        assert not (ROOT / Path(*old.split("."))).with_suffix(".py").exists()
 
 
 #: the longest a module of the packages above the environment may grow (a longer one is split along its seams)

@@ -1,4 +1,4 @@
-"""MAPPO through TorchRL (``training.mappo``, ``training.mappo_policy``): the TorchRL environment, a smoke
+"""MAPPO through TorchRL (``training.mappo``, ``training.mappo.policy``): the TorchRL environment, a smoke
 training whose saved policy loads and evaluates on a task, and the CLI's errors."""
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ pytest.importorskip("torchrl", reason="MAPPO needs the marl extra: pip install '
 from evaluation import load_policy  # noqa: E402
 from evaluation.task_eval import evaluate_on_task  # noqa: E402
 from sync_formation_env.tasks import make_task  # noqa: E402
-from training.mappo import TRAIN_SEED_OFFSET, MappoConfig, TaskTorchRLEnv, main, train  # noqa: E402
-from training.mappo_policy import GROUP  # noqa: E402
+from training.mappo.policy import GROUP  # noqa: E402
+from training.mappo.train import TRAIN_SEED_OFFSET, MappoConfig, TaskTorchRLEnv, main, train  # noqa: E402
 
 TASK = "paper-vel-50ms-v0"
 
@@ -172,7 +172,7 @@ def test_mappo_is_a_learner_of_the_leaderboard(tmp_path):
 
     from training import leaderboard as lb
     from training.config import TrainConfig
-    from training.mappo_run import mappo_config
+    from training.mappo.run import mappo_config
     from training.train import train as train_any
 
     [cfg] = lb.trial_configs(lb.Cell(TASK, "mappo", (0,), 1200), tmp_path, "uncoupled")
@@ -213,8 +213,8 @@ def test_mappo_training_configuration_refuses_what_it_cannot_do(change, message)
 
 def test_mappo_takes_the_linear_learning_rate_schedule():
     from training.config import TrainConfig
-    from training.mappo import MappoConfig, scheduled_learning_rate
-    from training.mappo_run import mappo_config
+    from training.mappo.run import mappo_config
+    from training.mappo.train import MappoConfig, scheduled_learning_rate
 
     cfg = TrainConfig(algo="mappo", task=TASK, mode="scratch", batch_size=256, learning_rate=2e-4,
                       learning_rate_schedule="linear")  # fmt: skip
@@ -232,8 +232,8 @@ def test_a_mirror_symmetric_mappo_actor_is_equivariant_after_training_and_reload
     with the mirror map, and the saved file reloads as the same equivariant policy."""
     from sync_formation_env.symmetry import mirror_action_matrix, mirror_observation_signs
     from training.config import TrainConfig
-    from training.mappo_policy import build_actor
-    from training.mappo_run import mappo_config
+    from training.mappo.policy import build_actor
+    from training.mappo.run import mappo_config
 
     signs = mirror_observation_signs()
     m = mirror_action_matrix("velocity")
@@ -270,7 +270,7 @@ def test_the_potential_shaping_telescopes_and_reads_the_position_error():
     """``potential_shaping``: per robot ``c(‖e_t‖ − γ‖e_t+1‖)``, whose discounted sum over an episode is
     ``Φ(s_0)·… − γ^T Φ(s_T)`` with ``Φ = −c‖e‖`` (a reduced error pays, the path between does not matter), read
     from the observation's position-error columns, whose norm is the engine's ‖e_i‖."""
-    from training.mappo import E_COLUMNS, potential_shaping
+    from training.mappo.train import E_COLUMNS, potential_shaping
 
     rng = np.random.default_rng(3)
     e = torch.as_tensor(rng.normal(size=(11, 4, 2)))  # 10 steps of 4 robots
@@ -294,7 +294,7 @@ def test_potential_shaping_changes_the_training_signal(tmp_path):
     """The same seed trains the same twice (the control), and with the shaping on its critic fits other returns;
     the configuration checks the weight."""
     from training.config import TrainConfig
-    from training.mappo_run import mappo_config
+    from training.mappo.run import mappo_config
 
     losses = {}
     for name, c in (("a", 0.0), ("b", 0.0), ("shaped", 10.0)):

@@ -1,4 +1,4 @@
-"""The mirror-symmetric PPO policy (training.mirror_policy, TrainConfig.mirror_symmetry)."""
+"""The mirror-symmetric PPO policy (training.sb3.mirror_policy, TrainConfig.mirror_symmetry)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ pytest.importorskip("stable_baselines3")
 from sync_formation_env.symmetry import mirror_action_matrix, mirror_observation_signs  # noqa: E402
 from sync_formation_env.tasks import make_task  # noqa: E402
 from training.config import TrainConfig  # noqa: E402
-from training.mirror_policy import MirroredRunningMeanStd, MirrorSymmetricPolicy  # noqa: E402
-from training.train import _make_model, make_training_env, train  # noqa: E402
+from training.sb3.mirror_policy import MirroredRunningMeanStd, MirrorSymmetricPolicy  # noqa: E402
+from training.sb3.train import _make_model, make_training_env, train  # noqa: E402
 
 TASK = {"velocity": "paper-vel-50ms-v0", "torque": "paper-torque-5ms-v0"}
 
@@ -82,7 +82,7 @@ def test_mirrored_statistics_commute_with_the_mirror_map():
 
 
 def test_a_trained_mirror_model_reloads_and_acts_equivariantly(tmp_path):
-    from training.model_policy import load_model_policy
+    from training.sb3.model_policy import load_model_policy
 
     cfg = TrainConfig(task=TASK["velocity"], mode="scratch", num_envs=2, n_steps=16, batch_size=64, n_epochs=2,
                       total_timesteps=256, out_dir=str(tmp_path), name="mirror", progress=False,

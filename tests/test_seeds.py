@@ -94,7 +94,7 @@ def test_train_config_refuses_overlapping_streams():
 def test_mappo_refuses_seeds_outside_the_training_streams(argv, capsys):
     """``--seed 1000`` would start environment 0 on the first test seed; ``--num-envs 1500`` would overlap the
     next training seed's streams: both refused with the seeds module's message, before anything is built."""
-    from training.mappo import parse_args
+    from training.mappo.train import parse_args
 
     with pytest.raises(SystemExit) as exc:
         parse_args(["--task", "paper-vel-50ms-v0", *argv])

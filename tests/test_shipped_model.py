@@ -13,7 +13,7 @@ from evaluation.metrics import episode_metrics  # noqa: E402
 from evaluation.rollout import run_episodes  # noqa: E402
 from sync_formation_env import make_config  # noqa: E402
 from sync_formation_env.tasks import make_task  # noqa: E402
-from training.model_policy import ModelPolicy  # noqa: E402
+from training.sb3.model_policy import ModelPolicy  # noqa: E402
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "residual_annealed_over_cascade_noisy_5ms" / "model.zip"
 TASK = "noisy-torque-5ms-v0"

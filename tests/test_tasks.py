@@ -59,7 +59,7 @@ def test_golden_rollout(task_id):
 
 @pytest.mark.parametrize("task_id", sorted(GOLDEN))
 def test_every_task_builds_its_three_faces(task_id):
-    from training.vec_env import make_task_vec_env
+    from training.sb3.vec_env import make_task_vec_env
 
     task = make_task(task_id)
     env = task.parallel_env()

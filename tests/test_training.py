@@ -16,8 +16,8 @@ from evaluation import load_policy  # noqa: E402
 from evaluation.rollout import run_episodes  # noqa: E402
 from sync_formation_env.vector import BatchedEnv  # noqa: E402
 from training.config import TrainConfig, build_parser, parse_args  # noqa: E402
-from training.residual import compose_residual  # noqa: E402
-from training.residual_env import ResidualBatchedEnv  # noqa: E402
+from training.sb3.residual import compose_residual  # noqa: E402
+from training.sb3.residual_env import ResidualBatchedEnv  # noqa: E402
 from training.train import train  # noqa: E402
 
 
@@ -123,7 +123,7 @@ def test_train_cli_help_runs():
 @pytest.mark.parametrize("mode", ["residual", "scratch"])
 def test_sac_warm_up_acts_with_the_initial_actor_not_uniform_actions(tmp_path, monkeypatch, mode):
     """Before ``learning_starts`` SAC collects with its initial actor: zero residual (tiny std) = the baseline."""
-    from training.vec_env import SyncFormationVecEnv
+    from training.sb3.vec_env import SyncFormationVecEnv
 
     actions = []
     original = SyncFormationVecEnv.step_async
@@ -151,7 +151,7 @@ def test_learning_curve_reports_episode_length_and_early_end_rate(tmp_path):
     import csv
     from types import SimpleNamespace
 
-    from training.train import TrainingMonitor
+    from training.sb3.train import TrainingMonitor
 
     cfg = TrainConfig(name="m", out_dir=str(tmp_path), log_every=1, progress=False)
     cfg.run_dir.mkdir(parents=True)
@@ -181,7 +181,7 @@ def _state_policy(x):
 
 
 def _hold_setting():
-    from training.model_policy import ModelPolicy
+    from training.sb3.model_policy import ModelPolicy
 
     cfg = BatchedEnv(1, "paper", horizon=0.5, init_position_noise=0.05, max_position_error=0.34).config
 
@@ -277,8 +277,8 @@ def test_scratch_exploration_is_scaled_to_the_plant():
     import torch
 
     from sync_formation_env.seeds import VALIDATION_SEEDS
-    from training.initial_policy import _analytic_return, initial_policy_return
-    from training.train import _make_model, make_training_env
+    from training.sb3.initial_policy import _analytic_return, initial_policy_return
+    from training.sb3.train import _make_model, make_training_env
 
     cfg = TrainConfig(scenario="paper", mode="scratch", num_envs=1, batch_size=128, progress=False)
     assert cfg.log_std_init == -3.0 and TrainConfig().log_std_init == -1.0  # residual unchanged
@@ -298,7 +298,7 @@ def test_gsde_noise_is_calibrated_to_log_std_init_and_held_between_redraws():
     the mean starts at zero, and the same noise is applied until the exploration matrix is redrawn."""
     import torch
 
-    from training.train import _make_model, make_training_env
+    from training.sb3.train import _make_model, make_training_env
 
     cfg = TrainConfig(scenario="paper", mode="scratch", num_envs=4, batch_size=128, sde_sample_freq=10,
                       log_std_init=-1.0, progress=False)  # fmt: skip
@@ -324,8 +324,8 @@ def test_squashed_gaussian_keeps_every_action_inside_the_limits(tmp_path):
 
     from sync_formation_env.observation import OBS_DIM
     from sync_formation_env.tasks import make_task
-    from training.model_policy import load_model_policy
-    from training.train import _make_model, make_training_env
+    from training.sb3.model_policy import load_model_policy
+    from training.sb3.train import _make_model, make_training_env
 
     cfg = TrainConfig(task="paper-vel-50ms-v0", mode="scratch", num_envs=4, n_steps=8, batch_size=64, n_epochs=1,
                       sde_sample_freq=1, squash_output=True, log_std_init=1.0, total_timesteps=128,
@@ -367,7 +367,7 @@ def test_gsde_is_refused_for_sac_and_for_negative_frequencies():
 
 def test_train_episode_s_cuts_training_episodes_only(tmp_path):
     from training.config import TrainConfig as TC
-    from training.train import make_training_env
+    from training.sb3.train import make_training_env
 
     cfg = TC(task="mismatch-torque-5ms-v0", mode="residual", base_policy="uncoupled", residual_hold=10,
              train_episode_s=0.5, num_envs=2, out_dir=str(tmp_path), progress=False)  # fmt: skip
@@ -381,7 +381,7 @@ def test_train_episode_s_cuts_training_episodes_only(tmp_path):
 
 def test_stagger_starts_reaches_the_training_environments(tmp_path):
     from training.config import TrainConfig as TC
-    from training.train import make_training_env
+    from training.sb3.train import make_training_env
 
     cfg = TC(task="paper-vel-50ms-v0", mode="scratch", stagger_starts=True, num_envs=8, out_dir=str(tmp_path),
              progress=False)  # fmt: skip
@@ -401,7 +401,7 @@ def test_stagger_starts_reaches_the_training_environments(tmp_path):
 @pytest.mark.parametrize("task", ["noisy-torque-5ms-v0", "procedural-vel-50ms-v0"])
 def test_train_sync_weight_changes_only_the_training_rewards_sync_term(task):
     from sync_formation_env.tasks import make_task
-    from training.train import make_training_env
+    from training.sb3.train import make_training_env
 
     residual = task.startswith("noisy")
     kw = dict(mode="residual", base_policy="uncoupled", residual_hold=10) if residual else dict(mode="scratch")
@@ -425,7 +425,7 @@ def test_train_sync_weight_changes_only_the_training_rewards_sync_term(task):
 
 def test_train_reward_scale_changes_only_the_training_rewards_scales():
     from sync_formation_env.tasks import make_task
-    from training.train import make_training_env
+    from training.sb3.train import make_training_env
 
     task = "paper-vel-50ms-v0"
     venv = make_training_env(TrainConfig(task=task, mode="scratch", num_envs=2, train_reward_scale=0.1, progress=False))
@@ -450,7 +450,7 @@ def test_train_reward_scale_changes_only_the_training_rewards_scales():
 
 def test_train_far_field_changes_only_the_training_rewards_far_field_weight():
     from sync_formation_env.tasks import make_task
-    from training.train import make_training_env
+    from training.sb3.train import make_training_env
 
     task = "paper-vel-50ms-v0"
     venv = make_training_env(TrainConfig(task=task, mode="scratch", num_envs=2, train_far_field=10.0, progress=False))
@@ -482,7 +482,7 @@ def test_linear_learning_rate_schedule_decays_to_zero_over_the_budget(tmp_path):
 
 def test_the_residual_scale_refuses_a_bool():
     from training.config import TrainConfig
-    from training.residual_env import ResidualBatchedEnv
+    from training.sb3.residual_env import ResidualBatchedEnv
 
     with pytest.raises(ValueError, match="alpha must be finite and > 0"):
         TrainConfig(alpha=True)
@@ -495,8 +495,8 @@ def test_the_yaw_rate_term_changes_only_the_training_reward_by_its_formula():
     """``train_yaw_rate_weight``: each slot's reward drops by w·(ω/ω_max)², ω read after the step (from the final
     observation where the episode ended); refused for MAPPO, negative or non-finite weights."""
     from sync_formation_env.observation import OBS_INDEX
-    from training.train import make_training_env
-    from training.vec_env import YawRatePenalty
+    from training.sb3.train import make_training_env
+    from training.sb3.vec_env import YawRatePenalty
 
     common = dict(task="paper-vel-50ms-v0", mode="scratch", num_envs=2, norm_reward=False, norm_obs=False,
                   train_episode_s=0.15, progress=False)  # fmt: skip
@@ -529,8 +529,8 @@ def test_the_potential_shaping_adds_its_formula_to_the_training_reward_of_ppo():
     """``potential_shaping``: each slot's reward gains c·(‖e_t‖ − γ‖e_t+1‖), e_t from the observation acted on (the
     new episode's first after a reset), e_t+1 after the step (the final observation where the episode ended)."""
     from sync_formation_env.observation import OBS_INDEX
-    from training.train import make_training_env
-    from training.vec_env import PotentialShaping
+    from training.sb3.train import make_training_env
+    from training.sb3.vec_env import PotentialShaping
 
     cols = slice(OBS_INDEX["e_fwd"], OBS_INDEX["e_lat"] + 1)
     common = dict(task="paper-vel-50ms-v0", mode="scratch", num_envs=2, norm_reward=False, norm_obs=False,

@@ -12,7 +12,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E
 
 from sync_formation_env import parallel_env  # noqa: E402
 from sync_formation_env.vector import BatchedEnv  # noqa: E402
-from training.vec_env import SyncFormationVecEnv, make_vec_env  # noqa: E402
+from training.sb3.vec_env import SyncFormationVecEnv, make_vec_env  # noqa: E402
 
 NOISY = {"init_position_noise": 0.2, "init_heading_noise": 0.4}
 

@@ -1,6 +1,6 @@
 """The training command (``sync-formation-train``) without the heavy imports up front: the command line is parsed
 (``--help`` answered, every setting checked) and a missing ``train`` extra named in one line before torch and
-stable-baselines3 are imported (``python -m training.train`` does the same from its own ``__main__`` block).
+stable-baselines3 are imported (as ``python -m training.train`` does: :func:`training.train.main`).
 """
 
 from __future__ import annotations

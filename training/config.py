@@ -41,7 +41,7 @@ class TrainConfig:
     )
     task: str = _f("", "a task id of sync_formation_env.tasks (e.g. paper-vel-50ms-v0); overrides --scenario")
     algo: str = _f(
-        "ppo", "learning algorithm: ppo or sac (stable-baselines3), or mappo (TorchRL, a --task, training.mappo_run)"
+        "ppo", "learning algorithm: ppo or sac (stable-baselines3), or mappo (TorchRL, a --task, training.mappo.run)"
     )
     mode: str = _f(
         "residual", "residual: learn a correction on top of the synchronous controller; scratch: learn the torques"
@@ -119,7 +119,7 @@ class TrainConfig:
     mirror_symmetry: bool = _f(
         False,
         "PPO or MAPPO from scratch: average the actor (PPO: and the critic) over the robot's heading-reversal "
-        "symmetry (sync_formation_env.symmetry; training.mirror_policy), so that the policy drives backwards as it "
+        "symmetry (sync_formation_env.symmetry; training.sb3.mirror_policy), so that the policy drives backwards as it "
         "learns to drive forwards; the observation statistics are those of the observations and their mirror images",
     )
     potential_shaping: float = _f(
@@ -132,7 +132,7 @@ class TrainConfig:
         0.0,
         "PPO: weight of an auxiliary loss on the Gaussian's mean beyond the action limits, mean of "
         "sum max(|mu|-1, 0)^2 (rl_games' bounds loss): a mean that drifted out, where every sample is clipped "
-        "and no advantage reaches it, is pulled back to the limit (training.bound_policy; 0: off)",
+        "and no advantage reaches it, is pulled back to the limit (training.sb3.bound_policy; 0: off)",
     )
     n_steps: int = _f(128, "PPO: steps per slot per rollout")
     batch_size: int = _f(2048, "PPO: minibatch size; SAC: batch size")
@@ -212,7 +212,7 @@ class TrainConfig:
             )
 
     def _check_shaping(self) -> None:
-        """The potential-based shaping's weight (training.vec_env.PotentialShaping, training.mappo)."""
+        """The potential-based shaping's weight (training.sb3.vec_env.PotentialShaping, training.mappo)."""
         c = self.potential_shaping
         if isinstance(c, bool) or not isinstance(c, (int, float)) or not (0 <= c < math.inf):
             raise ValueError(f"potential_shaping must be a finite number >= 0, got {c!r}")
@@ -230,7 +230,7 @@ class TrainConfig:
             )
 
     def _check_mappo(self) -> None:
-        """MAPPO (:mod:`training.mappo_run`) trains from scratch on a task; the stable-baselines3-only options
+        """MAPPO (:mod:`training.mappo.run`) trains from scratch on a task; the stable-baselines3-only options
         that would change its result are refused (VecNormalize does not apply: it normalises its inputs itself;
         its checkpoints are actors, ``checkpoints/policy_<robot-steps>.mappo``)."""
         if not self.task:

@@ -128,7 +128,7 @@ def _stage_checkpoint(ckpt: Path) -> None:
     """Give a checkpoint the ``config.json`` and ``obs_rms.npz`` that loading a model expects beside it."""
     import shutil
 
-    from .residual import OBS_RMS_FILE
+    from .sb3.residual import OBS_RMS_FILE
 
     run = ckpt.parent.parent
     steps = ckpt.stem.split("_")[1]

@@ -51,8 +51,8 @@ from sync_formation_env.tasks import make_task
 from .config import TrainConfig
 from .leaderboard_grids import GRIDS, LEARNERS, Cell, Learner
 from .leaderboard_report import ROW_METRICS, aggregate, markdown_table, marl_eval_json, plot_curves, write_outputs
-from .mappo_policy import POLICY_SUFFIX
-from .mappo_run import MAPPO_MODEL
+from .mappo.policy import POLICY_SUFFIX
+from .mappo.run import MAPPO_MODEL
 
 __all__ = [
     "LEARNERS", "GRIDS", "Learner", "Cell", "ROW_METRICS", "analytic_candidates", "analytic_references", "select_and_test",

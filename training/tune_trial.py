@@ -133,7 +133,7 @@ def _make_report_callback(trial: Trial, tune: Any) -> Any:
     reports it to Tune (the metric an early-stopping scheduler reads)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from .train import _hold, save_obs_rms
+    from .sb3.train import _hold, save_obs_rms
 
     cfg, spec = trial.config, trial.evaluation
     assert spec is not None and spec.every > 0

@@ -13,7 +13,7 @@ import numpy as np
 from sync_formation_env.observation import OBS_DIM
 from sync_formation_env.tasks import Task, make_task
 
-from .mappo_policy import GROUP
+from .policy import GROUP
 
 __all__ = ["TaskTorchRLEnv", "pettingzoo_env"]
 

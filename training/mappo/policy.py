@@ -64,7 +64,7 @@ def _normaliser(loc: Any, scale: Any) -> Any:
 def _mirror_averaged(net: Any, interface: str) -> Any:
     """``x -> ½ (net(x) + P net(M x))``: ``net``'s 4 outputs (loc and scale parameter of the two actions) averaged
     over the heading-reversal symmetry (:mod:`sync_formation_env.symmetry`); ``P`` maps the loc by ``M_a`` and the
-    scale by ``|M_a|``, so the Gaussian before the tanh is equivariant (``training.mirror_policy`` for PPO)."""
+    scale by ``|M_a|``, so the Gaussian before the tanh is equivariant (``training.sb3.mirror_policy`` for PPO)."""
     import torch
     from torch import nn
 

@@ -1,6 +1,6 @@
 """Evaluate MAPPO runs of one task on its test episodes (and validation) and write one results JSON.
 
-    python -m training.mappo_results runs/mappo_paper/mappo_paper-vel-50ms-v0_s* --out docs/results/mappo_paper.json
+    python -m training.mappo.results runs/mappo_paper/mappo_paper-vel-50ms-v0_s* --out docs/results/mappo_paper.json
 
 For each run folder (``training.mappo`` output): its ``policy.mappo`` on the task's test episodes, once,
 deterministic (:func:`evaluation.task_eval.evaluate_on_task`), with the run's ``robot_steps`` and ``wall_s``
@@ -36,7 +36,7 @@ def _means(res: dict[str, Any]) -> dict[str, float]:
 def collect(runs: Sequence[str | Path], references: Sequence[str] = ()) -> dict[str, Any]:
     """Per-seed test and validation metrics of MAPPO runs of one task, and the references' on the same episodes.
 
-    :param runs: run folders written by :func:`training.mappo.train` (same task).
+    :param runs: run folders written by :func:`training.mappo.train.train` (same task).
     :param references: policy names evaluated on the same splits for context.
     :returns: per-seed rows, their min/mean/max on test, the references, and the episode seeds used.
     :raises ValueError: a folder without ``policy.mappo``/``summary.json``/``config.json``, or runs of different tasks.
@@ -66,7 +66,7 @@ def collect(runs: Sequence[str | Path], references: Sequence[str] = ()) -> dict[
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m training.mappo_results",
+        prog="python -m training.mappo.results",
         description="Evaluate training.mappo runs on their task's test (and validation) episodes; write one JSON.",
         formatter_class=DefaultsHelpFormatter,
     )

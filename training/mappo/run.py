@@ -1,10 +1,10 @@
 """MAPPO as a run of :func:`training.train.train`: a :class:`~training.config.TrainConfig` with ``algo="mappo"``
-trains through :mod:`training.mappo` (TorchRL; the ``marl`` extra), so the leaderboard and the Ray Tune runner
+trains through :mod:`training.mappo.train` (TorchRL; the ``marl`` extra), so the leaderboard and the Ray Tune runner
 treat MAPPO like the stable-baselines3 learners.
 
-The run folder holds what :func:`training.mappo.train` writes (``policy.mappo``, ``progress.csv``,
+The run folder holds what :func:`training.mappo.train.train` writes (``policy.mappo``, ``progress.csv``,
 ``summary.json``), with ``config.json`` the :class:`TrainConfig` (what a resumed grid compares) and
-``mappo_config.json`` the :class:`~training.mappo.MappoConfig` it became. ``summary.json`` also carries
+``mappo_config.json`` the :class:`~training.mappo.train.MappoConfig` it became. ``summary.json`` also carries
 ``timesteps`` (the robot-steps, as a stable-baselines3 run's summary names them).
 
 Field mapping: ``num_envs`` → ``num_envs``, ``n_steps`` → ``rollout_steps`` (control steps per environment per
@@ -21,8 +21,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .config import TrainConfig
-from .mappo_policy import POLICY_SUFFIX
+from ..config import TrainConfig
+from .policy import POLICY_SUFFIX
 
 __all__ = ["mappo_config", "train_mappo_run", "MAPPO_MODEL"]
 
@@ -30,8 +30,8 @@ MAPPO_MODEL = f"policy{POLICY_SUFFIX}"  #: the trained actor in a MAPPO run fold
 
 
 def mappo_config(cfg: TrainConfig):  # noqa: ANN201 — MappoConfig (torchrl is optional; imported lazily)
-    """The :class:`~training.mappo.MappoConfig` of a ``algo="mappo"`` training configuration."""
-    from .mappo import MappoConfig
+    """The :class:`~training.mappo.train.MappoConfig` of a ``algo="mappo"`` training configuration."""
+    from .train import MappoConfig
 
     if cfg.algo != "mappo":
         raise ValueError(f"not a MAPPO configuration (algo {cfg.algo!r})")
@@ -57,7 +57,7 @@ def train_mappo_run(cfg: TrainConfig) -> Path:
             (run / f).unlink(missing_ok=True)
         for f in (run / "checkpoints").glob(f"policy_*{POLICY_SUFFIX}"):
             f.unlink()
-    from .mappo import train as train_mappo
+    from .train import train as train_mappo
 
     train_mappo(mcfg)
     (run / "mappo_config.json").write_text(mcfg.to_json())

@@ -5,7 +5,7 @@ critic on the global state ``env.state()``.
 
 The algorithm is TorchRL's: ``Collector`` (rollouts), ``ClipPPOLoss`` (clipped surrogate, value loss,
 entropy bonus), ``GAE`` (advantages), ``ReplayBuffer`` with a sampler without replacement (minibatches);
-the networks are in :mod:`training.mappo_policy`. The environment side is :class:`TaskTorchRLEnv`, a TorchRL
+the networks are in :mod:`training.mappo.policy`. The environment side is :class:`TaskTorchRLEnv`, a TorchRL
 ``EnvBase`` over the task's batched engine (``task.batched_env(B)``: the same physics as ``parallel_env()``,
 stepped ``B`` environments at a time) with the key layout of TorchRL's ``PettingZooWrapper`` on the task's
 ``parallel_env()`` (group ``"robot"``, ``("robot", "observation")``, ``("robot", "action")``,
@@ -44,9 +44,9 @@ from sync_formation_env.observation import OBS_DIM, obs_slice
 from sync_formation_env.seeds import TRAIN_SEED_OFFSET, training_stream_seeds
 from sync_formation_env.tasks import Task, make_task, task_ids
 
-from .config import LR_SCHEDULES
-from .mappo_env import TaskTorchRLEnv, pettingzoo_env
-from .mappo_policy import FORMAT_VERSION, GROUP, POLICY_SUFFIX, build_actor, build_critic, mirror_input_stats
+from ..config import LR_SCHEDULES
+from .env import TaskTorchRLEnv, pettingzoo_env
+from .policy import FORMAT_VERSION, GROUP, POLICY_SUFFIX, build_actor, build_critic, mirror_input_stats
 
 __all__ = ["MappoConfig", "TaskTorchRLEnv", "TRAIN_SEED_OFFSET", "train", "parse_args", "main"]
 
@@ -379,7 +379,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     print(f"policy: {run / ('policy' + POLICY_SUFFIX)}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,6 +1,6 @@
 """How far the untrained (initial) policy's exploration noise takes the robots: its episode return.
 
-    python -m training.initial_policy --scenario paper --mode scratch --log-std-init -1 -3
+    python -m training.sb3.initial_policy --scenario paper --mode scratch --log-std-init -1 -3
 
 builds the model exactly as ``training.train`` does (same network, initialisation, noise and
 normalisation), runs one stochastic episode per validation seed with it, and prints the mean return
@@ -23,7 +23,7 @@ from evaluation.rollout import run_episodes
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.seeds import VALIDATION_SEEDS
 
-from .config import ALGOS, MODES, TrainConfig
+from ..config import ALGOS, MODES, TrainConfig
 
 __all__ = ["initial_policy_return", "main"]
 
@@ -70,7 +70,7 @@ def _analytic_return(scenario: str, name: str, seeds: list[int]) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m training.initial_policy", description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(prog="python -m training.sb3.initial_policy", description=__doc__.split("\n\n")[0],
                                 formatter_class=DefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--scenario", default="paper", help="scenario preset")
     p.add_argument("--algo", default="ppo", choices=ALGOS, help="algorithm whose initial policy is built")

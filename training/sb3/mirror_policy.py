@@ -55,7 +55,7 @@ class MirroredRunningMeanStd(RunningMeanStd):
 
 class MirrorSymmetricPolicy(BoundLossPolicy):
     """SB3's ``MlpPolicy`` averaged over the mirror map: an equivariant mean action and an invariant value
-    (with the optional bounds loss of :class:`~training.bound_policy.BoundLossPolicy` on the averaged mean).
+    (with the optional bounds loss of :class:`~training.sb3.bound_policy.BoundLossPolicy` on the averaged mean).
 
     :param obs_signs: ``(D,)`` ±1 mirror map of the (flat) observation, ``D`` its size.
     :param action_matrix: ``(A, A)`` matrix ``M_a`` of the action's mirror map (its own inverse).

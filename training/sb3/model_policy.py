@@ -19,7 +19,7 @@ from baselines import make_policy
 from sync_formation_env.config import EnvConfig, is_normalised
 from sync_formation_env.scenarios import make_config
 
-from .config import TrainConfig
+from ..config import TrainConfig
 from .residual import OBS_RMS_FILE, ResidualHold, augment_observation, compose_residual
 
 __all__ = ["ModelPolicy", "load_model_policy"]
@@ -175,7 +175,10 @@ def load_model_policy(path: str | Path, env_config: EnvConfig) -> ModelPolicy:
             "loading a trained model needs stable-baselines3: pip install 'sync-formation-env[train]'"
         ) from exc
     algo = {"ppo": PPO, "sac": SAC}[cfg.algo]
-    model = algo.load(str(path), device="cpu")
+    policy_class = _policy_class(cfg)
+    model = algo.load(
+        str(path), device="cpu", custom_objects=None if policy_class is None else {"policy_class": policy_class}
+    )
 
     def predict(x: np.ndarray) -> np.ndarray:
         return model.predict(x, deterministic=True)[0]
@@ -225,6 +228,27 @@ def load_model_policy(path: str | Path, env_config: EnvConfig) -> ModelPolicy:
         train_velocity_limits=train_cfg.velocity_loop.limits(train_cfg.robot),
         env_velocity_limits=env_config.velocity_loop.limits(env_config.robot),
     )
+
+
+def _policy_class(cfg: TrainConfig) -> type | None:
+    """The policy class of this project that a run of ``cfg`` trained with (the choice of
+    ``training.sb3.train._ppo_policy``), or ``None`` for stable-baselines3's own.
+
+    It is given to stable-baselines3's ``load`` in place of the class pickled in the file, which names the module the
+    class lived in when the model was saved: ``training.mirror_policy`` for the models saved before the policies moved
+    to :mod:`training.sb3` (the shipped ``ippo_mirror_shaped`` ones), a module that no longer exists.
+    """
+    if cfg.algo != "ppo":
+        return None
+    if cfg.mirror_symmetry:
+        from .mirror_policy import MirrorSymmetricPolicy
+
+        return MirrorSymmetricPolicy
+    if cfg.bound_loss_coef:
+        from .bound_policy import BoundLossPolicy
+
+        return BoundLossPolicy
+    return None
 
 
 def _training_env_config(cfg: TrainConfig) -> EnvConfig:

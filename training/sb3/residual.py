@@ -9,8 +9,8 @@ A residual policy acts on top of an analytic base policy:
 the result is exactly the base policy's action. The learned policy may also observe ``a_base``
 (:func:`augment_observation`).
 
-Training applies them in :class:`training.residual_env.ResidualBatchedEnv`, evaluation in
-:class:`training.model_policy.ModelPolicy` (a trained model as a policy): one implementation, so a model
+Training applies them in :class:`training.sb3.residual_env.ResidualBatchedEnv`, evaluation in
+:class:`training.sb3.model_policy.ModelPolicy` (a trained model as a policy): one implementation, so a model
 sees the same actions and the same hold phase in both.
 """
 
@@ -38,8 +38,8 @@ class ResidualHold:
     """The residual hold, per environment: environment ``b`` takes a new residual at its steps
     ``0, hold, 2·hold, …`` counted from its own episode start, and keeps it in between.
 
-    One implementation for training (:class:`training.residual_env.ResidualBatchedEnv`) and
-    evaluation (:class:`training.model_policy.ModelPolicy`), so a model sees the same phase in both.
+    One implementation for training (:class:`training.sb3.residual_env.ResidualBatchedEnv`) and
+    evaluation (:class:`training.sb3.model_policy.ModelPolicy`), so a model sees the same phase in both.
 
     :param hold: control steps per residual (>= 1; 1: a new residual every step).
     """

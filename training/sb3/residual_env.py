@@ -1,7 +1,7 @@
 """The residual wrapper: a batched environment whose action is a correction of the synchronous controller.
 
 :class:`ResidualBatchedEnv` has the :class:`~sync_formation_env.vector.BatchedEnv` interface, so the
-SB3 adapter (:class:`training.vec_env.SyncFormationVecEnv`) takes it unchanged. Each control step it applies
+SB3 adapter (:class:`training.sb3.vec_env.SyncFormationVecEnv`) takes it unchanged. Each control step it applies
 
     a = clip(a_base + alpha · a_res, box),        a_res ∈ [−1, 1]²  (the learned part)
 
@@ -12,7 +12,7 @@ reset automatically (``infos["reset_mask"]``) the controller's state for it is c
 
 **Hold.** With ``hold = k`` one call of :meth:`ResidualBatchedEnv.step` (one learner step) applies
 the residual for ``k`` control steps of every environment, through the same per-environment phase
-as evaluation (:class:`training.residual.ResidualHold`: new residuals at steps ``0, k, 2k, …`` of
+as evaluation (:class:`training.sb3.residual.ResidualHold`: new residuals at steps ``0, k, 2k, …`` of
 each episode). An environment whose episode ends after ``j < k`` of those steps reports that end
 (its rewards summed over the ``j`` steps); the steps the others still take are idle for it and then
 it starts its next episode afresh (:meth:`~sync_formation_env.vector.BatchedEnv.restart`), so its next

@@ -1,4 +1,6 @@
-"""Train PPO or SAC on sync_formation_env with parameter sharing — residual or from scratch.
+"""Train PPO or SAC (stable-baselines3) on sync_formation_env with parameter sharing — residual or from scratch.
+
+:func:`training.train.train` runs this for ``algo`` ``ppo`` and ``sac`` (and is the command line)::
 
     python -m training.train --scenario mismatch --mode residual --seed 0 --time-budget-s 900
 
@@ -21,18 +23,9 @@ import csv
 import dataclasses
 import json
 import math
-import sys
 import time
 from pathlib import Path
 from typing import Any
-
-if __name__ == "__main__":  # the command line is parsed (and --help answered) before torch is imported
-    from training.config import parse_args as _parse_args
-
-    _CLI = _parse_args(sys.argv[1:])
-    from sync_formation_env.companions import require_extra
-
-    require_extra("train", ("torch", "stable_baselines3"), "python -m training.train")
 
 import numpy as np
 import torch
@@ -46,7 +39,7 @@ from baselines import make_policy
 from sync_formation_env.seeds import TRAIN_SEED_OFFSET, training_stream_seeds
 from sync_formation_env.vector import BatchedEnv
 
-from .config import TrainConfig, parse_args
+from ..config import TrainConfig
 from .residual import OBS_RMS_FILE
 from .residual_env import ResidualBatchedEnv
 from .vec_env import PotentialShaping, SyncFormationVecEnv, YawRatePenalty
@@ -60,8 +53,10 @@ __all__ = [
     "seed_training_env",
     "ActorWarmupSAC",
     "calibrate_gsde_noise",
-    "main",
+    "SB3_ALGOS",
 ]
+
+SB3_ALGOS = ("ppo", "sac")  #: the algorithms of this family (training.config.ALGOS has mappo too)
 
 #: learning-curve columns of progress.csv: means over the team episodes finished since the last row;
 #: ``episode_length`` in control steps, ``early_end_rate`` the fraction that terminated before the horizon
@@ -121,7 +116,7 @@ def make_training_env(cfg: TrainConfig) -> VecNormalize:
     if cfg.potential_shaping:
         venv = PotentialShaping(venv, cfg.potential_shaping, cfg.gamma)
     normalised = VecNormalize(venv, norm_obs=cfg.norm_obs, norm_reward=cfg.norm_reward, gamma=cfg.gamma)
-    if cfg.mirror_symmetry and cfg.norm_obs:  # statistics that commute with the mirror map (training.mirror_policy)
+    if cfg.mirror_symmetry and cfg.norm_obs:  # statistics that commute with the mirror map (training.sb3.mirror_policy)
         from sync_formation_env.symmetry import mirror_observation_signs
 
         from .mirror_policy import MirroredRunningMeanStd
@@ -313,12 +308,8 @@ def train(cfg: TrainConfig, callback: BaseCallback | None = None) -> Path:
         :class:`TrainingMonitor` at every step (e.g. to report intermediate evaluations to a
         scheduler); returning ``False`` from it stops the training early, like the time budget.
     """
-    if cfg.algo == "mappo":  # TorchRL's MAPPO, through the same configuration (training.mappo_run)
-        if callback is not None:
-            raise ValueError("algo mappo takes no stable-baselines3 callback")
-        from .mappo_run import train_mappo_run
-
-        return train_mappo_run(cfg)
+    if cfg.algo not in SB3_ALGOS:  # MAPPO is the other family's (training.train.train picks the family)
+        raise ValueError(f"training.sb3 trains {' and '.join(SB3_ALGOS)}, not {cfg.algo!r} (use training.train.train)")
     run = cfg.run_dir
     if cfg.finished("model.zip"):
         return run
@@ -342,13 +333,3 @@ def train(cfg: TrainConfig, callback: BaseCallback | None = None) -> Path:
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     venv.close()
     return run
-
-
-def main(argv: list[str] | None = None) -> None:
-    cfg = _CLI if argv is None and __name__ == "__main__" else parse_args(argv)
-    run = train(cfg)
-    print(f"model: {run / 'model.zip'}")
-
-
-if __name__ == "__main__":
-    main()

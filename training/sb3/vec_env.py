@@ -251,11 +251,11 @@ class YawRatePenalty(VecEnvWrapper):
 class PotentialShaping(VecEnvWrapper):
     """Adds the potential-based shaping ``c·(‖e_t‖ − γ‖e_t+1‖)`` to every slot's reward (potential ``Φ = −c‖e_i‖``;
     Ng, Harada & Russell 1999): a learner's own training signal (``TrainConfig.potential_shaping``), the same as
-    MAPPO's (:func:`training.mappo.potential_shaping`). ``e_t`` is the error of the observation the action was taken
+    MAPPO's (:func:`training.mappo.train.potential_shaping`). ``e_t`` is the error of the observation the action was taken
     on, ``e_t+1`` that of the step's (the final observation where an episode ended, so ending with a large error is
     charged: at a termination ``Φ(s_T) = −c‖e_T‖`` is kept, not set to 0, so the shaped return differs from the
     task's by a policy-dependent ``−γ^T c‖e_T‖`` where an episode terminates; see
-    :func:`training.mappo.potential_shaping`). Evaluation and the episode statistics keep the task's reward.
+    :func:`training.mappo.train.potential_shaping`). Evaluation and the episode statistics keep the task's reward.
 
     :param venv: the slot VecEnv (observations as the environment gives them, before any normalisation).
     :param weight: ``c`` [1/m] (finite, >= 0).
