@@ -20,7 +20,6 @@ import numpy as np
 from sync_formation_env._cli import DefaultsHelpFormatter
 from sync_formation_env.engine import Engine
 from sync_formation_env.env import SyncFormationEnv
-from sync_formation_env.info import robot_param_arrays
 
 __all__ = ["PARTS", "profile_parts", "main"]
 
@@ -49,7 +48,6 @@ def profile_parts(
     env = SyncFormationEnv(scenario)
     env.engine = Engine(env.config, 1, fast_path=fast_path)
     env.reset(seed=seed)
-    env._robot_params, env._param_factors, env._events = robot_param_arrays(env.engine)
     rng = np.random.default_rng(seed)
     pool = rng.uniform(-1, 1, (64, env.config.n_robots, 2)).astype(np.float32)
     actions = [{a: pool[p, i] for i, a in enumerate(env.possible_agents)} for p in range(64)]

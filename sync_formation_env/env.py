@@ -71,7 +71,7 @@ from pettingzoo import ParallelEnv
 from .config import EnvConfig
 from .dynamics import THETA
 from .engine import Engine, StepResult
-from .info import agent_infos, batched_infos, robot_param_arrays
+from .info import AgentInfoBuilder, robot_param_arrays
 from .observation import OBS_DIM
 from .rendering import RENDER_FPS, Renderer
 from .rendering import RENDER_MODES as _MODES
@@ -151,6 +151,9 @@ class SyncFormationEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         self._robot_params, self._param_factors, self._events = robot_param_arrays(self.engine)
+        self._infos = AgentInfoBuilder(
+            self.engine, self.possible_agents, self._robot_params, self._param_factors, self._events
+        )
         return self._obs_dict(res), self._info_dict(res)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
@@ -206,10 +209,7 @@ class SyncFormationEnv(ParallelEnv):
         return {a: res.obs[0, self._agent_index[a]] for a in self.agents}
 
     def _info_dict(self, res: StepResult) -> dict[str, dict[str, Any]]:
-        batched = batched_infos(
-            self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors, events=self._events
-        )
-        return agent_infos(batched, self.agents, self._agent_index)
+        return self._infos(res, self.agents)
 
     # --- rendering ---------------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

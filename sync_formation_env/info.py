@@ -22,7 +22,7 @@ from .randomisation import RANDOMISED_FIELDS
 
 __all__ = [
     "INFO_KEYS", "ROBOT_PARAM_NAMES", "PARAM_FACTOR_NAMES", "PER_ENV_KEYS", "TERMINATION_REASONS",
-    "batched_infos", "robot_param_arrays", "agent_infos",
+    "batched_infos", "robot_param_arrays", "agent_infos", "AgentInfoBuilder",
 ]  # fmt: skip
 
 #: the columns of ``info["robot_params"]``: the robot's actual parameters (after domain randomisation)
@@ -148,3 +148,81 @@ def agent_infos(batched: dict[str, np.ndarray], agents: list[str], index: dict[s
         info.update(per_env)
         out[a] = info
     return out
+
+
+class AgentInfoBuilder:
+    """The PettingZoo environment's per-agent info dicts of one episode, cheaply: the same keys in the same order,
+    values, types and flags as :func:`agent_infos` of :func:`batched_infos` (``tests/test_info_contract.py``,
+    ``tests/test_env_api.py``).
+
+    Built after each reset: the robot parameters, drawn factors and events are fixed within an episode and
+    flattened once into the columns of one array. Each call makes **one** fresh float64 buffer ``(N, 43)``
+    (the step's pose, velocity, torques, errors, targets and multipliers beside those constant columns, one
+    ``np.concatenate``), and every array entry of every agent is a writable view of its own part of that
+    buffer: a new buffer each step, so a user's change to one entry touches nothing else. The scalar entries
+    come from one ``tolist()`` per key, each agent's dict from one dict display. At ``B = 1`` the cost is
+    the number of Python objects made (a numpy view costs about as much as a small copy): 40 arrays, 4 dicts.
+
+    Falls back to :func:`agent_infos` where the buffer would not hold the same values: the live agents not
+    all of ``possible_agents`` in order, or arrays that are not float64.
+
+    :param engine: a ``B = 1`` engine, just reset.
+    :param agents: the agents, in robot order (``possible_agents``).
+    :param params: ``(1, N, 5)`` from :func:`robot_param_arrays` (of this reset).
+    :param factors: ``(1, N, 4)`` likewise.
+    :param events: ``(1, N, MAX_EVENTS, 6)`` likewise.
+    """
+
+    #: the buffer's columns: key -> (first, last + 1); ``events`` is the rest, viewed as ``(MAX_EVENTS, 6)``
+    COLUMNS: dict[str, tuple[int, int]] = {
+        "pose": (0, 3), "velocity": (3, 5), "wheel_torque": (5, 7), "position_error": (7, 9), "sync_error": (9, 11),
+        "desired_position": (11, 13), "lagrange_multipliers": (13, 16), "robot_params": (16, 21),
+        "param_factors": (21, 25), "events": (25, 25 + 6 * MAX_EVENTS),
+    }  # fmt: skip
+
+    def __init__(
+        self, engine: Engine, agents: list[str], params: np.ndarray, factors: np.ndarray, events: np.ndarray
+    ) -> None:
+        self.engine = engine
+        self.agents = list(agents)
+        self._params, self._factors, self._events = params, factors, events
+        n = engine.n_robots
+        self._const = np.concatenate([params[0], factors[0], events[0].reshape(n, -1)], axis=1)
+        self._no_event = [0] * n
+        last = engine.last
+        arrays = (params, factors, events, engine.robot_state, last.torque, last.errors.e, last.errors.sync,
+                  last.targets.q, last.lagrange)  # fmt: skip
+        #: whether the one float64 buffer holds every array entry as it is (else the general agent_infos)
+        self._one_buffer = all(x.dtype == np.float64 for x in arrays) and engine.robot_state.shape[-1] == 5
+
+    def __call__(self, res: StepResult, live: list[str]) -> dict[str, dict[str, Any]]:
+        """The info dicts of ``live`` (the environment's live agents) for the step (or reset) ``res``."""
+        engine = self.engine
+        if live != self.agents or not self._one_buffer:
+            batched = batched_infos(engine, res, engine.robot_state, self._params, self._factors, events=self._events)
+            return agent_infos(batched, live, {a: i for i, a in enumerate(self.agents)})
+        # x, y, θ, v, ω of the state are pose and velocity; the column layout is COLUMNS
+        buf = np.concatenate((engine.robot_state[0], res.torque[0], res.errors.e[0], res.errors.sync[0],
+                              res.targets.q[0], res.lagrange[0], self._const), axis=1)  # fmt: skip
+        n = buf.shape[0]
+        events = buf[:, 25:].reshape(n, MAX_EVENTS, 6)
+        terms = res.reward_terms
+        position, sync, effort = terms.position[0].tolist(), terms.sync[0].tolist(), terms.effort[0].tolist()
+        lateral, slipping = engine.lateral_velocity[0].tolist(), engine.slipping[0].tolist()
+        if engine.config.events.enabled:
+            code = active_events(self._events[:, 0], res.time, engine.config.control_dt, n)[0].tolist()
+        else:
+            code = self._no_event
+        time, reason = res.time.item(), res.reason.item()
+        out = {}
+        for i, agent in enumerate(self.agents):
+            r = buf[i]
+            out[agent] = {
+                "pose": r[0:3], "velocity": r[3:5], "wheel_torque": r[5:7], "position_error": r[7:9],
+                "sync_error": r[9:11], "desired_position": r[11:13], "lagrange_multipliers": r[13:16],
+                "reward_position": position[i], "reward_sync": sync[i], "reward_effort": effort[i],
+                "lateral_velocity": lateral[i], "slipping": slipping[i], "robot_params": r[16:21],
+                "param_factors": r[21:25], "event": code[i], "events": events[i], "time": time,
+                "termination_reason": reason,
+            }  # fmt: skip
+        return out

@@ -122,3 +122,40 @@ def test_render_warns_when_nothing_can_be_drawn(monkeypatch):
     with pytest.warns(UserWarning, match="cannot open a window"):
         env.reset(seed=0)
     env.close()
+
+
+@pytest.mark.parametrize("scenario", ["paper", "mismatch", "disturbed"])
+def test_the_agent_info_builder_gives_what_agent_infos_gives(scenario):
+    """The PettingZoo environment's one-buffer info dicts (``info.AgentInfoBuilder``) equal the general
+    ``agent_infos(batched_infos(...))``: keys in order, types, dtypes, flags, values bit for bit; every array a
+    writable view of a buffer of its own step."""
+    from sync_formation_env.info import AgentInfoBuilder, agent_infos, batched_infos
+
+    assert list(AgentInfoBuilder.COLUMNS) == [k for k, v in INFO_KEYS.items() if v[0] and k not in PER_ENV_KEYS]
+    for k, (a, b) in AgentInfoBuilder.COLUMNS.items():
+        assert b - a == np.prod(INFO_KEYS[k][0]), k
+    env = parallel_env(scenario=scenario, horizon=0.1)
+    infos, previous = env.reset(seed=1)[1], None
+    rng = np.random.default_rng(1)
+    while True:
+        e = env.engine
+        batched = batched_infos(e, e.last, e.robot_state, env._robot_params, env._param_factors, events=env._events)
+        expected = agent_infos(batched, env.possible_agents, {a: i for i, a in enumerate(env.possible_agents)})
+        assert list(infos) == list(expected)
+        for a in expected:
+            assert type(infos[a]) is dict and list(infos[a]) == list(expected[a]), a
+            for k, want in expected[a].items():
+                got = infos[a][k]
+                assert type(got) is type(want), (a, k)
+                if isinstance(want, np.ndarray):
+                    assert (got.dtype, got.shape, got.flags.writeable, got.flags.c_contiguous) == (
+                        want.dtype, want.shape, True, want.flags.c_contiguous), (a, k)  # fmt: skip
+                    assert got.tobytes() == want.tobytes(), (a, k)
+                    if previous is not None:
+                        assert not np.shares_memory(got, previous[a][k]), (a, k)
+                else:
+                    assert got == want, (a, k)
+        if not env.agents:
+            break
+        previous = infos
+        infos = env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})[4]
