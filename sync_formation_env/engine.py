@@ -53,6 +53,20 @@ _REASON_ERROR, _REASON_NONFINITE, _REASON_OBS_OVERFLOW = 1, 2, 3
 _OBS_CLAMP = 1e6  # non-finite observation entries (only after such a termination) are clamped to ±this
 
 
+#: arrays of at most this many entries are summed as a Python list (:func:`_finite_sum`): cheaper than a numpy reduction
+_SMALL_SUM = 32
+
+
+def _finite_sum(x: np.ndarray) -> bool:
+    """Whether the sum of all entries of ``x`` is finite, which proves every entry finite (a NaN or an infinity
+    makes any sum non-finite; a sum that overflows is a false alarm the callers check entry by entry). A small
+    array is summed as a Python list (half the cost of the fixed overhead of a numpy reduction here)."""
+    flat = x.reshape(-1)
+    if flat.size <= _SMALL_SUM:
+        return math.isfinite(sum(flat.tolist()))
+    return math.isfinite(np.add.reduce(flat))
+
+
 def _finite_per_env(x: np.ndarray) -> np.ndarray:
     """``(B,)``: whether each environment's entries of ``x`` ``(B, ...)`` are all finite.
 
@@ -266,7 +280,7 @@ class Engine:
         expected = (self.batch_size, self.n_robots, 2)
         if a.shape != expected:
             raise ValueError(f"actions must have shape {expected}, got {a.shape}")
-        if not math.isfinite(np.add.reduce(a.reshape(-1))) and not np.all(np.isfinite(a)):  # a finite sum: all finite
+        if not _finite_sum(a) and not np.all(np.isfinite(a)):  # a finite sum: all finite
             bad = np.argwhere(~np.isfinite(a))[0]
             raise ValueError(f"actions must be finite; env {bad[0]}, robot {bad[1]} has {a[tuple(bad)]}")
         return a
@@ -499,10 +513,10 @@ class Engine:
         frac = np.minimum(steps / cfg.max_steps, 1.0)
         ev = fastpath.evaluate(state, targets, torque, frac, cfg)
         clean = (  # a finite sum proves every entry finite; the largest error (NaN: not finite) within the bound
-            math.isfinite(np.add.reduce(state.reshape(-1)))
-            and math.isfinite(np.add.reduce(ev.obs.reshape(-1)))
-            and math.isfinite(np.add.reduce(ev.term_block.reshape(-1)))
-            and not np.maximum.reduce(ev.error_norm.reshape(-1)) > cfg.max_position_error
+            _finite_sum(state)
+            and _finite_sum(ev.obs)
+            and _finite_sum(ev.term_block)
+            and not max(ev.error_norm.reshape(-1).tolist()) > cfg.max_position_error
         )
         if not clean:
             return self._result(state, steps, None, ev.obs, ev.errors, torque, lagrange, targets, t, ev.terms)

@@ -59,6 +59,7 @@ step: the table is :data:`sync_formation_env.info.INFO_KEYS` (and the Info table
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import sys
 from typing import Any
@@ -186,7 +187,7 @@ class SyncFormationEnv(ParallelEnv):
                 out = np.array([actions[a] for a in self.possible_agents], dtype=np.float64)
             except (TypeError, ValueError):
                 out = None
-            if out is not None and out.shape == (n, 2) and np.isfinite(out).all():
+            if out is not None and out.shape == (n, 2) and math.isfinite(sum(out.reshape(-1).tolist())):
                 return out[None]
         out = np.empty((1, n, 2))
         for a in self.agents:  # slow path: find the offending agent and say what is wrong
