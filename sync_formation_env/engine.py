@@ -511,7 +511,9 @@ class Engine:
                 acc = fastpath.accelerations(fastpath.to_rows(torque), self._row_params())
             lagrange = fastpath.lagrange_multipliers(state, torque, acc, self.params)
         frac = np.minimum(steps / cfg.max_steps, 1.0)
-        ev = fastpath.evaluate(state, targets, torque, frac, cfg)
+        handed = self._table.rows if self._table is not None else None
+        rows = handed[1:] if handed is not None and handed[0] is targets else None
+        ev = fastpath.evaluate(state, targets, torque, frac, cfg, rows)
         clean = (  # a finite sum proves every entry finite; the largest error (NaN: not finite) within the bound
             _finite_sum(state)
             and _finite_sum(ev.obs)

@@ -94,6 +94,8 @@ class FormationTable:
         #: block index -> (per-robot rows ``(BLOCK, N, 12)``: q, q̇, q̈, c, ċ, c̈; per-environment rows
         #: ``(BLOCK, 6)``: centre, m, ṁ, axes)
         self._blocks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        #: the latest targets handed out and the rows ``(B, N, 12)``, ``(B, 6)`` their fields are views of
+        self.rows: tuple[FormationTargets, np.ndarray, np.ndarray] | None = None
 
     def _block(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         hit = self._blocks.get(index)
@@ -122,10 +124,12 @@ class FormationTable:
             if local.min() < 0 or local.max() >= self.BLOCK:
                 return None
             r, g = robot[local], env[local]
-        return FormationTargets(
+        out = FormationTargets(
             r[..., 0:2], r[..., 2:4], r[..., 4:6], r[..., 6:8], r[..., 8:10], r[..., 10:12],
             g[:, 0:2], g[:, 2], g[:, 3], g[:, 4:6],
         )  # fmt: skip
+        self.rows = (out, r, g)
+        return out
 
 
 # --- physics ---------------------------------------------------------------------------------------
@@ -308,7 +312,12 @@ _C = OBS_INDEX
 
 
 def evaluate(
-    state: np.ndarray, targets: FormationTargets, torque: np.ndarray, time_fraction: np.ndarray, config: EnvConfig
+    state: np.ndarray,
+    targets: FormationTargets,
+    torque: np.ndarray,
+    time_fraction: np.ndarray,
+    config: EnvConfig,
+    rows: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Evaluation:
     """Errors (:func:`~sync_formation_env.errors.compute_errors`, no lateral motion), observation
     (:func:`~sync_formation_env.observation.build_observation`) and reward terms
@@ -319,6 +328,9 @@ def evaluate(
     :param torque: the wheel torques applied ``(B, N, 2)`` [N·m].
     :param time_fraction: ``(B,)``.
     :param config: the environment settings (reward weights, error bound).
+    :param rows: the :class:`FormationTable` rows ``targets`` are views of (``FormationTable.rows``), if it is:
+        q̇^d, q̈^d and the observation's c, ċ, c̈, m, ṁ are copied from them in three calls instead of seven (the
+        same values).
     """
     B, N = state.shape[:2]
     trig = np.empty((B, N, 2))  # (cos θ, sin θ)
@@ -330,8 +342,11 @@ def evaluate(
     vec = np.empty((B, N, 4, 2))
     np.subtract(targets.q, state[..., 0:2], out=vec[:, :, 0])
     np.subtract(targets.q_dot, q_dot, out=vec[:, :, 1])
-    vec[:, :, 2] = targets.q_dot
-    vec[:, :, 3] = targets.q_ddot
+    if rows is None:
+        vec[:, :, 2] = targets.q_dot
+        vec[:, :, 3] = targets.q_ddot
+    else:  # the table's columns 2:6 are q̇^d, q̈^d
+        vec[:, :, 2:4] = rows[0][..., 2:6].reshape(B, N, 2, 2)
     e, e_dot = vec[:, :, 0], vec[:, :, 1]
     ce = targets.c[:, :, None, :] * vec[:, :, 0:2]  # (c e, c ė) ...
     ce_dot = ce[:, :, 1]
@@ -354,11 +369,16 @@ def evaluate(
     seen[:, :, :, 0] = sync
     seen[:, 1:, :, 1] = seen[:, :-1, :, 0]
     seen[:, 0, :, 1] = seen[:, -1, :, 0]
-    obs[..., _C["c_x"] : _C["c_x"] + 2] = targets.c
-    obs[..., _C["c_dot_x"] : _C["c_dot_x"] + 2] = targets.c_dot
-    obs[..., _C["c_ddot_x"] : _C["c_ddot_x"] + 2] = targets.c_ddot
-    obs[..., _C["shape_power"]] = targets.power[:, None]
-    obs[..., _C["shape_power_dot"]] = targets.power_dot[:, None]
+    if rows is None:
+        obs[..., _C["c_x"] : _C["c_x"] + 2] = targets.c
+        obs[..., _C["c_dot_x"] : _C["c_dot_x"] + 2] = targets.c_dot
+        obs[..., _C["c_ddot_x"] : _C["c_ddot_x"] + 2] = targets.c_ddot
+        obs[..., _C["shape_power"]] = targets.power[:, None]
+        obs[..., _C["shape_power_dot"]] = targets.power_dot[:, None]
+    else:  # the table's columns 6:12 are c, ċ, c̈ and its environment columns 2:4 m, ṁ: the observation's order
+        robot_rows, env_rows = rows
+        obs[..., _C["c_x"] : _C["c_ddot_y"] + 1] = robot_rows[..., 6:12]
+        obs[..., _C["shape_power"] : _C["shape_power_dot"] + 1] = env_rows[:, None, 2:4]
     obs[..., _C["time_fraction"]] = time_fraction[:, None]
 
     terms, pos_sq = _reward(e, sync[:, :, 0], torque, config)
