@@ -59,6 +59,7 @@ step: the table is :data:`sync_formation_env.info.INFO_KEYS` (and the Info table
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import sys
 from typing import Any
@@ -71,7 +72,7 @@ from pettingzoo import ParallelEnv
 from .config import EnvConfig
 from .dynamics import THETA
 from .engine import Engine, StepResult
-from .info import agent_infos, batched_infos, robot_param_arrays
+from .info import AgentInfoBuilder, robot_param_arrays
 from .observation import OBS_DIM
 from .rendering import RENDER_FPS, Renderer
 from .rendering import RENDER_MODES as _MODES
@@ -151,6 +152,9 @@ class SyncFormationEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         self._robot_params, self._param_factors, self._events = robot_param_arrays(self.engine)
+        self._infos = AgentInfoBuilder(
+            self.engine, self.possible_agents, self._robot_params, self._param_factors, self._events
+        )
         return self._obs_dict(res), self._info_dict(res)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
@@ -183,7 +187,7 @@ class SyncFormationEnv(ParallelEnv):
                 out = np.array([actions[a] for a in self.possible_agents], dtype=np.float64)
             except (TypeError, ValueError):
                 out = None
-            if out is not None and out.shape == (n, 2) and np.isfinite(out).all():
+            if out is not None and out.shape == (n, 2) and math.isfinite(sum(out.reshape(-1).tolist())):
                 return out[None]
         out = np.empty((1, n, 2))
         for a in self.agents:  # slow path: find the offending agent and say what is wrong
@@ -206,10 +210,7 @@ class SyncFormationEnv(ParallelEnv):
         return {a: res.obs[0, self._agent_index[a]] for a in self.agents}
 
     def _info_dict(self, res: StepResult) -> dict[str, dict[str, Any]]:
-        batched = batched_infos(
-            self.engine, res, self.engine.robot_state, self._robot_params, self._param_factors, events=self._events
-        )
-        return agent_infos(batched, self.agents, self._agent_index)
+        return self._infos(res, self.agents)
 
     # --- rendering ---------------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:
