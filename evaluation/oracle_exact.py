@@ -319,7 +319,7 @@ def main(argv: list[str] | None = None) -> None:
           f"max {conv['iterations']['max']}; projected gradient max {conv['projected_gradient']['max']:.2e}")  # fmt: skip
     if args.json:
         with open(args.json, "w") as f:
-            json.dump(summary, f, indent=2)
+            json.dump(summary, f, separators=(",", ":"))  # compact: one record per problem
 
 
 if __name__ == "__main__":
