@@ -3,9 +3,10 @@
     python -m evaluation.oracle_figure docs/results/oracle/mismatch_validation16.json --out convergence.png
 
 Left: every problem's cost along its iterations, as the excess over the cost it stopped at (fine stage; per file
-the median over problems and the band of 90 % of them). Flat on the right means that more iterations of the same
+at the horizon most files share, the median over problems and the band of 90 % of them). Flat on the right means that more iterations of the same
 method would not have lowered the cost by more than the band shows. Right (with several files of one task and
-episodes at different ``--horizon``): the best sequence found against the horizon it was optimised over.
+episodes at different ``--horizon``): the best sequence found against the horizon it was optimised over, on the
+episodes the files share.
 """
 
 from __future__ import annotations
@@ -38,6 +39,16 @@ def excess_curves(summary: dict[str, Any], stage: int = -1) -> tuple[np.ndarray,
     return grid, np.array(rows)
 
 
+def _common_seeds(summaries: list[dict[str, Any]]) -> set[int]:
+    return set.intersection(*({e["seed"] for e in s["episodes"]} for s in summaries))
+
+
+def _ratio_on(summary: dict[str, Any], seeds: set[int]) -> float:
+    """The file's RMS e ratio (found / law) over the episodes ``seeds`` only."""
+    eps = [e for e in summary["episodes"] if e["seed"] in seeds]
+    return float(np.sqrt(np.mean([e["oracle_rms"] ** 2 for e in eps]) / np.mean([e["law_rms"] ** 2 for e in eps])))
+
+
 def plot(summaries: list[dict[str, Any]], out: Path) -> None:
     """Draw the figure (module docstring) of one or more oracle JSON summaries into ``out``."""
     import matplotlib
@@ -50,7 +61,8 @@ def plot(summaries: list[dict[str, Any]], out: Path) -> None:
         1, 2 if len(horizons) > 1 else 1, figsize=(11 if len(horizons) > 1 else 6, 4), squeeze=False
     )
     ax = axes[0, 0]
-    for k, s in enumerate(summaries):
+    common = max(horizons, key=lambda h: sum(s["horizon_s"] == h for s in summaries))
+    for k, s in enumerate(x for x in summaries if x["horizon_s"] == common):  # the horizon most files share
         grid, y = excess_curves(s)
         lo, med, hi = np.percentile(y, [5, 50, 95], axis=0)
         c = plt.get_cmap("tab10")(k % 10)
@@ -66,8 +78,13 @@ def plot(summaries: list[dict[str, Any]], out: Path) -> None:
     if len(horizons) > 1:
         ax = axes[0, 1]
         for task in dict.fromkeys(s["task"] for s in summaries):
-            pts = sorted((s["horizon_s"], s["ratio"]) for s in summaries if s["task"] == task)
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=task)
+            mine = [s for s in summaries if s["task"] == task]
+            if len({s["horizon_s"] for s in mine}) < 2:
+                continue
+            pts = sorted((s["horizon_s"], _ratio_on(s, _common_seeds(mine))) for s in mine)
+            ax.plot(
+                [p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{task} ({len(_common_seeds(mine))} episodes)"
+            )
         ax.set_xlabel("optimised horizon [s] (replayed for 0.5 s less, then the law)")
         ax.set_ylabel("RMS e, best sequence found / law")
         ax.grid(alpha=0.3)
