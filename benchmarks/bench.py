@@ -49,28 +49,13 @@ from sync_formation_env.engine import Engine
 from sync_formation_env.scenarios import make_config
 from sync_formation_env.vector import BatchedEnv
 
-if __package__:
-    from .single_env import (
-        MPE2_SPREAD_MODULES,
-        POOL,
-        TASK_ID,
-        aec_step,
-        mpe2_spread_module,
-        mpe2_step,
-        pettingzoo_step,
-        task_step,
-    )  # fmt: skip
-else:  # run as a script by path (benchmarks.bench_compare): this file's folder is first on the path
-    from single_env import (  # type: ignore[no-redef]
-        MPE2_SPREAD_MODULES,
-        POOL,
-        TASK_ID,
-        aec_step,
-        mpe2_spread_module,
-        mpe2_step,
-        pettingzoo_step,
-        task_step,
-    )  # fmt: skip
+# run as a script by path (benchmarks.bench_compare), this file's folder is first on the path, not its package
+_single_env = (
+    importlib.import_module(".single_env", __package__) if __package__ else importlib.import_module("single_env")
+)
+MPE2_SPREAD_MODULES, POOL, TASK_ID = _single_env.MPE2_SPREAD_MODULES, _single_env.POOL, _single_env.TASK_ID
+aec_step, mpe2_spread_module, mpe2_step = _single_env.aec_step, _single_env.mpe2_spread_module, _single_env.mpe2_step
+pettingzoo_step, task_step = _single_env.pettingzoo_step, _single_env.task_step
 
 try:  # bench.py also runs as a script by path (benchmarks.bench_compare), under another checkout's package root
     from benchmarks import cpu_model
@@ -82,7 +67,7 @@ except ImportError:  # that checkout's benchmarks package predates cpu_model
 
 __all__ = ["BenchSettings", "ENGINE_B1_BEFORE", "MPE2_SPREAD_MODULES", "mpe2_spread_module", "run_benchmark", "main"]
 
-#: the engine's robot-steps/s at B = 1 before the small-batch fast path (issue #33; 2-core AMD EPYC, shared)
+#: the engine's robot-steps/s at B = 1 before the small-batch fast path (2-core AMD EPYC, shared)
 ENGINE_B1_BEFORE = 9.5e3
 
 

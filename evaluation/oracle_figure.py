@@ -81,10 +81,9 @@ def plot(summaries: list[dict[str, Any]], out: Path) -> None:
             mine = [s for s in summaries if s["task"] == task]
             if len({s["horizon_s"] for s in mine}) < 2:
                 continue
-            pts = sorted((s["horizon_s"], _ratio_on(s, _common_seeds(mine))) for s in mine)
-            ax.plot(
-                [p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{task} ({len(_common_seeds(mine))} episodes)"
-            )
+            seeds = _common_seeds(mine)
+            pts = sorted((s["horizon_s"], _ratio_on(s, seeds)) for s in mine)
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{task} ({len(seeds)} episodes)")
         ax.set_xlabel("optimised horizon [s] (replayed for 0.5 s less, then the law)")
         ax.set_ylabel("RMS e, best sequence found / law")
         ax.grid(alpha=0.3)

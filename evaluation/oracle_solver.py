@@ -137,7 +137,7 @@ def projected_gradient(x: np.ndarray, g: np.ndarray) -> float:
 
 
 def _trace_points(n: int) -> set[int]:
-    """The iterations at which a stage's cost is recorded: 40 log-spaced ones, then every thousandth."""
+    """40 log-spaced iterations up to ``n`` at which a stage's cost is recorded (every thousandth one is, too)."""
     return {int(round(v)) for v in np.geomspace(1, max(n, 1), 40)}
 
 

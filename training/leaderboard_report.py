@@ -38,8 +38,9 @@ def seed_statistics(scores: Any, best: float, resamples: int = 10_000, seed: int
         raise ValueError(f"seed_statistics needs finite scores, got {scores!r}")
     idx = np.random.default_rng(seed).integers(0, x.size, size=(resamples, x.size))
     boot = x[idx]
-    stats = {"mean": boot.mean(axis=1), "median": np.median(boot, axis=1),
-             "iqm": np.array([iqm(b) for b in boot]) if x.size >= 4 else boot.mean(axis=1)}  # fmt: skip
+    cut = int(0.25 * x.size)  # as iqm(), on every resample at once
+    trimmed = np.sort(boot, axis=1)[:, cut : x.size - cut]
+    stats = {"mean": boot.mean(axis=1), "median": np.median(boot, axis=1), "iqm": trimmed.mean(axis=1)}
     point = {"mean": float(x.mean()), "median": float(np.median(x)), "iqm": iqm(x)}
     out: dict[str, Any] = {"n_seeds": int(x.size), "resamples": resamples}
     for k, b in stats.items():
