@@ -41,6 +41,7 @@ from .options import (
 )
 from .randomisation import RANDOMISED_FIELDS, field_scales, sample_scales
 from .reward import RewardTerms, compute_reward, termination_penalty, worst_reward_where_non_finite
+from .scalar import ScalarStep
 from .velocity import velocity_loop_torque
 
 __all__ = ["Engine", "StepResult", "TERMINATION_REASONS", "action_box"]
@@ -131,6 +132,9 @@ class Engine:
         (:mod:`~sync_formation_env.fastpath`) when ``B·N <=`` :data:`~sync_formation_env.fastpath.FAST_PATH_MAX_ROBOTS`;
         ``False``: always the reference kernels; ``True``: the fast path at any ``B`` (both give the same
         numbers bit for bit; the choice is only speed, and is for tests and measurements).
+    :param scalar_path: ``None`` (default): one plain environment (``B = 1``, no option, RK4, a built-in formation)
+        is stepped in Python floats (:mod:`~sync_formation_env.scalar`) where this CPU's math functions equal
+        numpy's; ``False``: never; ``True``: required (a ``ValueError`` where it does not apply). The same numbers.
 
     Arrays kept per environment (batch axis first): ``robot_state`` ``(B, N, 5)``, ``params`` (the
     actual, possibly randomised, robot parameters, each ``(B, N)``), ``param_factors`` (the drawn
@@ -140,11 +144,14 @@ class Engine:
     :class:`~sync_formation_env.options.EngineOption` of each robustness option, in config field order.
     """
 
-    def __init__(self, config: EnvConfig, batch_size: int = 1, *, fast_path: bool | None = None) -> None:
+    def __init__(
+        self, config: EnvConfig, batch_size: int = 1, *, fast_path: bool | None = None, scalar_path: bool | None = None
+    ) -> None:
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        if fast_path is not None and not isinstance(fast_path, bool):
-            raise ValueError(f"fast_path must be None (automatic), True or False, got {fast_path!r}")
+        for name, flag in (("fast_path", fast_path), ("scalar_path", scalar_path)):
+            if flag is not None and not isinstance(flag, bool):
+                raise ValueError(f"{name} must be None (automatic), True or False, got {flag!r}")
         self.config = config
         self.batch_size = batch_size
         self.n_robots = config.n_robots
@@ -187,6 +194,12 @@ class Engine:
             if small and fastpath.tabulable(config.formation)
             else None
         )
+        scalar = scalar_path is not False and ScalarStep.applies(self)
+        if scalar_path and not scalar:
+            raise ValueError("scalar_path=True needs B = 1, the fast path, plain RK4 physics, no observing option, "
+                             "a tabulated formation and math functions equal to numpy's on this CPU")
+        #: the single-environment scalar path (:mod:`~sync_formation_env.scalar`), or ``None`` where it does not apply
+        self._scalar = ScalarStep(self, StepResult) if scalar else None
 
     @property
     def measured_state(self) -> np.ndarray:
@@ -294,6 +307,10 @@ class Engine:
         a = self.check_action(action)
         if self._last is None:
             raise RuntimeError("call reset() before step()")
+        if self._scalar is not None:
+            out = self._scalar.step(a)
+            if out is not None:
+                return out
         cfg = self.config
         if self.fast_path:  # the same numbers as np.clip for finite actions, in two ufunc calls
             command = np.minimum(np.maximum(a, self.action_low), self.action_high)
