@@ -21,8 +21,9 @@ Each number is the best of ``--repeats`` timed windows of ``--seconds`` each (th
 processes on a shared machine only ever slow a run down). The PettingZoo and MPE2 windows alternate,
 so that the ratio of the two is taken under the same load (the AEC face and the task environment
 alternate with them too). The engine at ``B = 1`` is also timed on its reference path
-(``Engine(..., fast_path=False)``, the kernels every large batch uses), in alternation with the fast
-path the engine chooses by itself, and compared with :data:`ENGINE_B1_BEFORE`. VMAS runs last (torch's worker threads
+(``Engine(..., fast_path=False)``, the kernels every large batch uses) and on the numpy fast path
+(``scalar_path=False``), in alternation with the path the engine chooses by itself (the scalar path where it
+applies), and compared with :data:`ENGINE_B1_BEFORE`. VMAS runs last (torch's worker threads
 must not compete with the numpy measurements) and gets the better of torch's default thread count
 and one thread. Random actions are drawn beforehand, so their cost is not counted for any simulator.
 """
@@ -67,7 +68,7 @@ except ImportError:  # that checkout's benchmarks package predates cpu_model
 
 __all__ = ["BenchSettings", "ENGINE_B1_BEFORE", "MPE2_SPREAD_MODULES", "mpe2_spread_module", "run_benchmark", "main"]
 
-#: the engine's robot-steps/s at B = 1 before the small-batch fast path (2-core AMD EPYC, shared)
+#: the engine's robot-steps/s at B = 1 in 0.1.0 (its reference path alone; 2-core AMD EPYC, shared)
 ENGINE_B1_BEFORE = 9.5e3
 
 
@@ -110,7 +111,10 @@ class Results:
     aec_env_steps_per_s: float | None = None  #: the AEC face: agent steps/s divided by N
     task_env_steps_per_s: float | None = None  #: the parallel environment of :data:`TASK_ID`
     engine_b1_reference_robot_steps_per_s: float | None = None  #: B = 1 on the reference path
-    engine_b1_fast_robot_steps_per_s: float | None = None  #: B = 1 on the fast path, alternating with it
+    engine_b1_numpy_fast_robot_steps_per_s: float | None = None  #: B = 1 on the numpy fast path (``scalar_path=False``)
+    engine_b1_fast_robot_steps_per_s: float | None = (
+        None  #: B = 1 on the path the engine chooses, alternating with both
+    )
     engine_robot_steps_per_s: dict[int, float] = field(default_factory=dict)
     batched_env_robot_steps_per_s: dict[int, float] = field(default_factory=dict)
     sb3_vecenv_slot_steps_per_s: dict[int, float] = field(default_factory=dict)
@@ -141,19 +145,22 @@ def _best_rate(
 
 # --- this project ------------------------------------------------------------------------------
 def _engine_paths(res: Results, s: BenchSettings) -> None:
-    """The engine at B = 1 on its reference path and on the fast path, windows alternating."""
+    """The engine at B = 1 on its reference path, the numpy fast path and its own choice, windows alternating."""
     cfg = make_config("paper")
     pool = _actions(1, cfg.n_robots, s)
     steps = []
-    for fast in (False, True):
-        eng = Engine(cfg, 1, fast_path=fast)
+    for kwargs in ({"fast_path": False}, {"scalar_path": False}, {}):
+        eng = Engine(cfg, 1, **kwargs)
         eng.reset([np.random.default_rng(0)])
         steps.append(lambda n, eng=eng: eng.step(pool[n % len(pool)]))
-    best = [0.0, 0.0]
+        if not kwargs:
+            res.notes["engine_b1_path"] = "scalar path" if eng._scalar is not None else "numpy fast path"
+    best = [0.0, 0.0, 0.0]
     for _ in range(s.repeats):
         for k, step in enumerate(steps):
             best[k] = max(best[k], _best_rate(step, cfg.n_robots, s, repeats=1))
-    res.engine_b1_reference_robot_steps_per_s, res.engine_b1_fast_robot_steps_per_s = best
+    (res.engine_b1_reference_robot_steps_per_s, res.engine_b1_numpy_fast_robot_steps_per_s,
+     res.engine_b1_fast_robot_steps_per_s) = best  # fmt: skip
 
 
 def _actions(B: int, N: int, s: BenchSettings) -> np.ndarray:
@@ -366,16 +373,18 @@ def format_table(res: Results) -> str:
         return f" ({x / mpe:.2f}× MPE2)" if x and mpe else ""
 
     ref, fast = res.engine_b1_reference_robot_steps_per_s, res.engine_b1_fast_robot_steps_per_s
+    mid = res.engine_b1_numpy_fast_robot_steps_per_s
     lines += [
         "",
         f"PettingZoo parallel_env (N=4, RK4): {_fmt(pz)} env-steps/s{vs_mpe(pz)}; "
         f"MPE2 {res.notes.get('mpe2_module', 'simple_spread')} (N=4, continuous): {mpe_txt} env-steps/s",
         f"AEC env (N=4): {_fmt(res.aec_env_steps_per_s)} env-steps/s{vs_mpe(res.aec_env_steps_per_s)}; "
         f"task {TASK_ID}: {_fmt(res.task_env_steps_per_s)} env-steps/s{vs_mpe(res.task_env_steps_per_s)}",
-        f"engine B=1: fast path {_fmt(fast)} robot-steps/s, reference path {_fmt(ref)} (same run: {fast / ref:.2f}×)"
-        if fast and ref
+        f"engine B=1: {res.notes.get('engine_b1_path', 'its own path')} {_fmt(fast)} robot-steps/s, numpy fast path "
+        f"{_fmt(mid)}, reference path {_fmt(ref)} (same run: {fast / ref:.2f}× the reference)"
+        if fast and ref and mid
         else "engine B=1: n/a",
-        f"engine B=1 before the fast path (issue #33, 2-core AMD EPYC): {_fmt(ENGINE_B1_BEFORE)} robot-steps/s; "
+        f"engine B=1 in 0.1.0 (2-core AMD EPYC): {_fmt(ENGINE_B1_BEFORE)} robot-steps/s; "
         f"this run's table: {_fmt(res.engine_robot_steps_per_s.get(1))}",
     ]
     lines += [f"note ({k}): {v}" for k, v in res.notes.items()]

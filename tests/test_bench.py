@@ -113,10 +113,18 @@ def test_the_mpe2_reference_is_found_under_its_current_module_name(monkeypatch):
 
 def test_profile_step_splits_a_step_into_parts(capsys):
     from benchmarks import profile_step
+    from sync_formation_env.scalar import scalar_math_agrees
 
-    fast = profile_step.profile_parts(steps=40, fast_path=True)
-    ref = profile_step.profile_parts(steps=40, fast_path=False)
+    parts = {path: profile_step.profile_parts(steps=40, path=path) for path in profile_step.PATHS}
+    fast, ref, scalar = parts["numpy fast path"], parts["reference"], parts["scalar path"]
     assert "errors + observation (fused)" in fast and "observation" in ref and "observation" not in fast
     assert all(fast[k] >= 0 for k in fast if k != "rest") and fast["whole step"] > 0 and ref["whole step"] > 0
+    if scalar_math_agrees():
+        assert "results handed out (one array, views)" in scalar and scalar["physics (RK4, accelerations)"] > 0
+    else:
+        assert scalar is None
+    with pytest.raises(ValueError, match="path must be one of"):
+        profile_step.profile_parts(steps=1, path="fast")
     profile_step.main(["--steps", "20"])
-    assert "| formation |" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "| formation |" in out and ("scalar path [s]" in out) == scalar_math_agrees()
