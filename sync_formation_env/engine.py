@@ -196,8 +196,10 @@ class Engine:
         )
         scalar = scalar_path is not False and ScalarStep.applies(self)
         if scalar_path and not scalar:
-            raise ValueError("scalar_path=True needs B = 1, the fast path, plain RK4 physics, no observing option, "
-                             "a tabulated formation and math functions equal to numpy's on this CPU")
+            raise ValueError(
+                "scalar_path=True needs B = 1, the fast path, plain RK4 physics, no observing option, "
+                "a tabulated formation and math functions equal to numpy's on this CPU"
+            )
         #: the single-environment scalar path (:mod:`~sync_formation_env.scalar`), or ``None`` where it does not apply
         self._scalar = ScalarStep(self, StepResult) if scalar else None
 
@@ -304,13 +306,15 @@ class Engine:
         :param action: shape ``(B, N, 2)``, in the units of ``config.action_mode``.
         :raises ValueError: wrong shape or non-finite entries (the state is left untouched).
         """
+        if self._scalar is not None and self._last is not None:  # it checks the action's finiteness itself
+            a = np.asarray(action, dtype=np.float64)
+            if a.shape == (1, self.n_robots, 2):
+                out = self._scalar.step(a)
+                if out is not None:
+                    return out
         a = self.check_action(action)
         if self._last is None:
             raise RuntimeError("call reset() before step()")
-        if self._scalar is not None:
-            out = self._scalar.step(a)
-            if out is not None:
-                return out
         cfg = self.config
         if self.fast_path:  # the same numbers as np.clip for finite actions, in two ufunc calls
             command = np.minimum(np.maximum(a, self.action_low), self.action_high)

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import FormationErrors
+from .fastpath import RowParams
 from .formation import FormationTargets
 from .observation import OBS_DIM
 from .reward import _FAR_DEFAULT, RewardTerms
@@ -60,20 +61,19 @@ def scalar_math_agrees() -> bool:
 
 
 class _Params:
-    """The per-robot parameters of the scalar step as Python floats, from the engine's rows."""
+    """The per-robot parameters of the scalar step as Python floats, from the engine's rows: for robot ``i``,
+    ``robot[i] = (r·m_eff, r·I_eff, b, m, I_w, r, nominal)``, ``nominal`` the velocity loop's nominal ``m_eff``,
+    ``I_eff``, ``b`` and ``r/2`` (``None`` without the velocity interface)."""
 
-    def __init__(self, engine: Engine, rows: object) -> None:
+    def __init__(self, engine: Engine, rows: RowParams) -> None:
         p, n = engine.params, engine.n_robots
         self.rows = rows  # the RowParams these were read from (the engine rebuilds it when the parameters change)
-        self.den_v = rows.den_v.tolist()  # type: ignore[attr-defined]
-        self.den_w = rows.den_w.tolist()  # type: ignore[attr-defined]
-        self.b = rows.b.tolist()  # type: ignore[attr-defined]
-        self.m = np.reshape(p.m, n).tolist()
-        self.wheel_inertia = np.reshape(p.wheel_inertia, n).tolist()
-        self.r = np.reshape(p.r, n).tolist()
+        nominal: list = [None] * n
         if engine.nominal_params is not None:
-            self.nom = list(zip(rows.nom_mass.tolist(), rows.nom_inertia.tolist(), rows.nom_b.tolist(),  # type: ignore[attr-defined]
-                                rows.nom_half_r.tolist(), strict=True))  # type: ignore[attr-defined]  # fmt: skip
+            nominal = list(zip(rows.nom_mass.tolist(), rows.nom_inertia.tolist(), rows.nom_b.tolist(),
+                               rows.nom_half_r.tolist(), strict=True))  # fmt: skip
+        per_robot = (rows.den_v, rows.den_w, rows.b, p.m, p.wheel_inertia, p.r)
+        self.robot = list(zip(*(np.reshape(x, n).tolist() for x in per_robot), nominal, strict=True))
 
 
 def _per_component(x: float | np.ndarray) -> tuple[float, float]:
@@ -104,6 +104,7 @@ class ScalarStep:
         self.limit = float(cfg.torque_limit)
         self.bandwidth = float(cfg.velocity_loop.bandwidth) if self.velocity else 0.0
         self.dt, self.frame_skip = float(cfg.dt), int(cfg.frame_skip)
+        self.control_dt = float(cfg.control_dt)  # Engine.time: step_count · control_dt (int64 · float64: the same)
         self.max_steps, self.bound = cfg.max_steps, float(cfg.max_position_error)
         w = cfg.reward
         self.quadratic = w.kind == "quadratic"
@@ -118,7 +119,9 @@ class ScalarStep:
         self.table = engine._table
         #: the observation's entries in the step's float64 buffer
         self.gather = _gather(self.n)
-        self.packer = struct.Struct(f"={_layout_size(self.n)}d")
+        self.order = _field_order(self.n)
+        self.size = _layout_size(self.n)
+        self.packer = struct.Struct(f"={self.size}d")
 
     @staticmethod
     def applies(engine: Engine) -> bool:
@@ -140,50 +143,12 @@ class ScalarStep:
         return self._params
 
     def step(self, action: np.ndarray) -> StepResult | None:
-        """One step under the validated action ``(1, N, 2)`` (float64); ``None`` (the engine unchanged) when the step
-        is not finite throughout or an error leaves its bound."""
+        """One step under the action ``(1, N, 2)`` (float64); ``None`` (the engine unchanged) when an action entry
+        is not finite (the engine raises), the step is not finite throughout or an error leaves its bound."""
         try:
             return self._step(action)
         except (ArithmeticError, ValueError):  # e.g. math.sin(inf): the numpy path computes and reports it
             return None
-
-    def _physics(self, action: list[list[float]], p: _Params, state: list[list[float]]) -> tuple[list, list, list]:
-        """The control step's physics: the new states, the last physics step's torques and accelerations."""
-        (lo0, lo1), (hi0, hi1), (sc0, sc1) = self.low, self.high, self.scale
-        dt, lim = self.dt, self.limit
-        h, sixth = 0.5 * dt, dt / 6.0
-        cos, sin = math.cos, math.sin
-        new_states, torques, accs = [], [], []
-        for i in range(self.n):
-            a0, a1 = action[i]
-            # np.minimum(np.maximum(a, low), high) * scale: the same value for a finite a
-            c0 = (lo0 if a0 < lo0 else hi0 if a0 > hi0 else a0) * sc0
-            c1 = (lo1 if a1 < lo1 else hi1 if a1 > hi1 else a1) * sc1
-            x, y, th, v, w = state[i]
-            den_v, den_w, b = p.den_v[i], p.den_w[i], p.b[i]
-            if not self.velocity:  # dynamics.saturate
-                tr = -lim if c0 < -lim else lim if c0 > lim else c0
-                tl = -lim if c1 < -lim else lim if c1 > lim else c1
-                vd, wd = (tr + tl) / den_v, ((tr - tl) * b) / den_w
-            for _ in range(self.frame_skip):
-                if self.velocity:
-                    tr, tl = self._velocity_loop(c0, c1, v, w, p.nom[i])
-                    vd, wd = (tr + tl) / den_v, ((tr - tl) * b) / den_w
-                v2, v4 = h * vd + v, dt * vd + v
-                w2, w4 = h * wd + w, dt * wd + w
-                a2, a3, a4 = h * w + th, h * w2 + th, dt * w2 + th
-                kx = ((cos(th) * v + (cos(a2) * v2) * 2.0) + (cos(a3) * v2) * 2.0) + cos(a4) * v4
-                ky = ((sin(th) * v + (sin(a2) * v2) * 2.0) + (sin(a3) * v2) * 2.0) + sin(a4) * v4
-                two = 2.0 * w2
-                turn = ((w + two) + two) + w4
-                two_v, two_w = 2.0 * vd, 2.0 * wd
-                x, y, th = x + kx * sixth, y + ky * sixth, turn * sixth + th
-                v = (((vd + two_v) + two_v) + vd) * sixth + v
-                w = (((wd + two_w) + two_w) + wd) * sixth + w
-            new_states.append([x, y, th, v, w])
-            torques.append((tr, tl))
-            accs.append((vd, wd))
-        return new_states, torques, accs
 
     def _velocity_loop(self, c0: float, c1: float, v: float, w: float,
                        nom: tuple[float, float, float, float]) -> tuple[float, float]:  # fmt: skip
@@ -206,20 +171,49 @@ class ScalarStep:
         return robot[row].tolist(), env[row].tolist()
 
     def _step(self, action: np.ndarray) -> StepResult | None:
+        """The step's physics (clipping, torque saturation or the velocity loop, RK4 over the frame skip) and
+        evaluation, robot by robot; the buffer's layout is :func:`_record_layout`'s."""
         eng, n = self.engine, self.n
-        p = self._robot_params()
-        states, torques, accs = self._physics(action.tolist()[0], p, eng.robot_state.tolist()[0])
+        params = self._robot_params().robot
+        actions, states = action.tolist()[0], eng.robot_state.tolist()[0]
         steps = int(eng.step_count[0]) + 1
         rows, env_row = self._rows(steps)
+        (lo0, lo1), (hi0, hi1), (sc0, sc1) = self.low, self.high, self.scale
+        dt, lim, skip, velocity = self.dt, self.limit, self.frame_skip, self.velocity
+        h, sixth = 0.5 * dt, dt / 6.0
         cos, sin = math.cos, math.sin
         ref = self.tau_ref
-        # the float64 buffer (layout: _gather): the states, then one record per robot, then ε, ε̇, rewards, the rest
-        state: list[float] = []
-        records: list[float] = []
-        ce, ce_dot, pos_sq, effort_sq = [], [], [], []
+        values: list[float] = []
+        ce, pos_sq, effort_sq = [], [], []
         for i in range(n):
-            st = states[i]
-            x, y, th, v, w = st
+            den_v, den_w, b, m, iw, r, nominal = params[i]
+            a0, a1 = actions[i]
+            if not math.isfinite(a0 + a1):  # the engine's check_action raises (an infinity would be clipped here)
+                return None
+            # np.minimum(np.maximum(a, low), high) * scale: the same value for a finite a
+            c0 = (lo0 if a0 < lo0 else hi0 if a0 > hi0 else a0) * sc0
+            c1 = (lo1 if a1 < lo1 else hi1 if a1 > hi1 else a1) * sc1
+            x, y, th, v, w = states[i]
+            if not velocity:  # dynamics.saturate
+                tr = -lim if c0 < -lim else lim if c0 > lim else c0
+                tl = -lim if c1 < -lim else lim if c1 > lim else c1
+                vd, wd = (tr + tl) / den_v, ((tr - tl) * b) / den_w
+            for _ in range(skip):  # fastpath.rk4_rows
+                if velocity:
+                    tr, tl = self._velocity_loop(c0, c1, v, w, nominal)
+                    vd, wd = (tr + tl) / den_v, ((tr - tl) * b) / den_w
+                v2, v4 = h * vd + v, dt * vd + v
+                w2, w4 = h * wd + w, dt * wd + w
+                a2, a3, a4 = h * w + th, h * w2 + th, dt * w2 + th
+                kx = ((cos(th) * v + (cos(a2) * v2) * 2.0) + (cos(a3) * v2) * 2.0) + cos(a4) * v4
+                ky = ((sin(th) * v + (sin(a2) * v2) * 2.0) + (sin(a3) * v2) * 2.0) + sin(a4) * v4
+                two = 2.0 * w2
+                turn = ((w + two) + two) + w4
+                two_v, two_w = 2.0 * vd, 2.0 * wd
+                x, y, th = x + kx * sixth, y + ky * sixth, turn * sixth + th
+                v = (((vd + two_v) + two_v) + vd) * sixth + v
+                w = (((wd + two_w) + two_w) + wd) * sixth + w
+            # fastpath.evaluate and fastpath.lagrange_multipliers
             R = rows[i]
             c, s = cos(th), sin(th)
             qdx, qdy = c * v, s * v
@@ -227,38 +221,30 @@ class ScalarStep:
             edx, edy = R[2] - qdx, R[3] - qdy
             cex, cey = R[6] * ex, R[7] * ey
             cedx, cedy = R[6] * edx + R[8] * ex, R[7] * edy + R[9] * ey
-            ms = -s
-            (tr, tl), (vd, wd) = torques[i], accs[i]
-            r, bw, iw = p.r[i], p.b[i] * wd, p.wheel_inertia[i]
+            ms, bw = -s, b * wd
             ur, ul = tr / ref, tl / ref
-            state += st
-            records += (
-                tr, tl, (p.m[i] * v) * w, (tr - ((vd + bw) * iw) / r) / r, (tl - ((vd - bw) * iw) / r) / r,
-                ex, ey, edx, edy, cex, cey, cedx, cedy, qdx, qdy,
-            )  # fmt: skip
-            records += R
-            records += (
+            values += (
+                x, y, th, v, w, tr, tl, (m * v) * w, (tr - ((vd + bw) * iw) / r) / r, (tl - ((vd - bw) * iw) / r) / r,
+                ex, ey, edx, edy, cex, cey, cedx, cedy, qdx, qdy, *R,
                 c, s, ex * c + ey * s, ex * ms + ey * c, edx * c + edy * s, edx * ms + edy * c,
                 R[2] * c + R[3] * s, R[2] * ms + R[3] * c, R[4] * c + R[5] * s, R[4] * ms + R[5] * c,
             )  # fmt: skip
-            ce += (cex, cey)
-            ce_dot += (cedx, cedy)
+            ce.append((cex, cey, cedx, cedy))
             pos_sq.append(ex * ex + ey * ey)
             effort_sq.append(0.5 * (ur * ur + ul * ul))
-        # ε_i = c_i e_i − c_{i+1} e_{i+1} and its rate (errors._minus_next)
-        last = 2 * n - 2
-        sync = [ce[k] - ce[k + 2] for k in range(last)] + [ce[last] - ce[0], ce[last + 1] - ce[1]]
-        sync_dot = [ce_dot[k] - ce_dot[k + 2] for k in range(last)] + [
-            ce_dot[last] - ce_dot[0],
-            ce_dot[last + 1] - ce_dot[1],
-        ]
-        sync_sq = [sync[2 * i] * sync[2 * i] + sync[2 * i + 1] * sync[2 * i + 1] for i in range(n)]
-        values = state + records + sync + sync_dot + self._reward(pos_sq, sync_sq, effort_sq) + env_row
-        values.append(min(steps / self.max_steps, 1.0))  # the time fraction
-        if not math.isfinite(sum(values)):
-            return None  # a non-finite entry: the numpy path reports it
         if math.sqrt(max(pos_sq)) > self.bound:  # = max ‖e_i‖ (a correctly rounded sqrt is monotone)
             return None  # an error beyond its bound ends the episode: the numpy path's handling
+        sync, sync_dot = [], []  # ε_i = c_i e_i − c_{i+1} e_{i+1} and its rate (errors._minus_next)
+        for i in range(n):
+            own, nxt = ce[i], ce[i + 1 - n]
+            sync += (own[0] - nxt[0], own[1] - nxt[1])
+            sync_dot += (own[2] - nxt[2], own[3] - nxt[3])
+        sync_sq = [sync[2 * i] * sync[2 * i] + sync[2 * i + 1] * sync[2 * i + 1] for i in range(n)]
+        values += sync
+        values += sync_dot
+        values += self._reward(pos_sq, sync_sq, effort_sq)
+        values += env_row
+        values.append(min(steps / self.max_steps, 1.0))  # the time fraction
         return self._commit(values, steps)
 
     def _reward(self, pos_sq: list[float], sync_sq: list[float], effort_sq: list[float]) -> list[float]:
@@ -285,64 +271,91 @@ class ScalarStep:
         return total + position + sync + effort
 
     def _commit(self, values: list[float], steps: int) -> StepResult | None:
-        """Hand the step's numbers out as views of one new array and advance the engine (``None``, the engine
-        unchanged, when an observation overflows float32)."""
+        """Hand the step's numbers out as views of one new array and advance the engine; ``None`` (the engine
+        unchanged) unless every entry is finite and within float32's range."""
         eng, n = self.engine, self.n
-        buf = np.empty(self.packer.size // 8)
-        self.packer.pack_into(buf, 0, *values)  # the doubles' bytes, exactly
-        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is detected here and handed on
-            obs = buf[self.gather].astype(np.float32)
-            if not math.isfinite(np.add.reduce(obs)):  # an entry beyond float32 (or a sum that overflows)
-                return None
-        rec = buf[5 * n : _REC * n + 5 * n].reshape(1, n, _REC)
-        tail = 5 * n + _REC * n
-        vec = buf[tail : tail + 4 * n].reshape(2, 1, n, 2)  # ε, ε̇
-        tm = buf[tail + 4 * n : tail + 8 * n].reshape(4, 1, n)
-        g = buf[tail + 8 * n : tail + 8 * n + 6].reshape(1, 6)
-        targets = FormationTargets(
-            rec[..., 15:17], rec[..., 17:19], rec[..., 19:21], rec[..., 21:23], rec[..., 23:25], rec[..., 25:27],
-            g[:, 0:2], g[:, 2], g[:, 3], g[:, 4:6],
-        )  # fmt: skip
-        errors = FormationErrors(
-            rec[..., 5:7], rec[..., 7:9], rec[..., 9:11], rec[..., 11:13], vec[0], vec[1], rec[..., 13:15]
-        )
-        count = np.array([steps], dtype=np.int64)
-        eng.robot_state = buf[: 5 * n].reshape(1, n, 5)
+        raw = np.empty(self.size)
+        self.packer.pack_into(raw, 0, *values)  # the doubles' bytes, exactly
+        # every entry finite and below 1e38 (float32 holds them): the largest |entry| is NaN if one is NaN (a state
+        # that large is handed on too: the numpy path gives it the same numbers)
+        if not np.maximum.reduce(np.abs(raw)) < _BOUND:
+            return None
+        obs = raw[self.gather].astype(np.float32)
+        out = raw[self.order]  # the fields one after another (_field_order)
+        torque, e, e_dot, ce, ce_dot, sync, sync_dot, q_dot, q, q1, q2, c, c1, c2 = out[: 28 * n].reshape(14, 1, n, 2)
+        total, position, sync_term, effort = out[36 * n : 40 * n].reshape(4, 1, n)
+        g = out[40 * n :].reshape(1, 6)
+        eng.robot_state = out[28 * n : 33 * n].reshape(1, n, 5)
         eng.step_count[0] = steps
-        out = self._result_type(
-            obs.reshape(1, n, OBS_DIM), tm[0], np.zeros(1, dtype=bool), count >= self.max_steps,
-            np.zeros(1, dtype=np.int64), RewardTerms(tm[0], tm[1], tm[2], tm[3], np.zeros((1, n))),
-            rec[..., 0:2], rec[..., 2:5], targets, errors, count * eng.config.control_dt,
+        result = self._result_type(
+            obs, total, np.zeros(1, dtype=bool), np.array([steps >= self.max_steps]), np.zeros(1, dtype=np.int64),
+            RewardTerms(total, position, sync_term, effort, np.zeros((1, n))), torque,
+            out[33 * n : 36 * n].reshape(1, n, 3),
+            FormationTargets(q, q1, q2, c, c1, c2, g[:, 0:2], g[:, 2], g[:, 3], g[:, 4:6]),
+            FormationErrors(e, e_dot, ce, ce_dot, sync, sync_dot, q_dot), np.array([steps * self.control_dt]),
         )  # fmt: skip
-        eng._last = out
-        return out
+        eng._last = result
+        return result
 
 
-#: entries of one robot's record in the buffer of :meth:`ScalarStep._step`: torque 2, λ 3, e, ė, c e, d/dt (c e),
-#: q̇ 2 each, the formation row 12 (q, q̇, q̈, c, ċ, c̈ of its target), the body frame 10 (cos θ, sin θ, e, ė,
-#: q̇^d, q̈^d forward and lateral)
-_REC = 37
+#: the bound on the buffer's entries (float32's largest is 3.4e38)
+_BOUND = 1e38
+#: one robot's record in the buffer of :meth:`ScalarStep._step`: name -> (offset, length)
+_RECORD = {
+    "state": (0, 5), "torque": (5, 2), "lagrange": (7, 3), "e": (10, 2), "e_dot": (12, 2), "ce": (14, 2),
+    "ce_dot": (16, 2), "q_dot": (18, 2), "row": (20, 12), "trig": (32, 2), "body": (34, 8),
+}  # fmt: skip
+_REC = 42
+
+
+def _tail(n: int) -> dict[str, tuple[int, int]]:
+    """What follows the ``n`` records: name -> (offset, length)."""
+    t = _REC * n
+    return {"sync": (t, 2 * n), "sync_dot": (t + 2 * n, 2 * n), "terms": (t + 4 * n, 4 * n),
+            "env": (t + 8 * n, 6), "frac": (t + 8 * n + 6, 1)}  # fmt: skip
 
 
 def _layout_size(n: int) -> int:
-    """Doubles in the buffer: states 5n, records, ε and ε̇ 2n each, reward terms 4n, the formation's row 6, the time
-    fraction."""
-    return 5 * n + _REC * n + 8 * n + 7
+    """Doubles in the buffer of :meth:`ScalarStep._step`: ``n`` records of :data:`_REC`, then :func:`_tail`."""
+    return _REC * n + 8 * n + 7
+
+
+def _field_order(n: int) -> np.ndarray:
+    """The buffer's entries field by field ``(40n + 6,)``: torque, the errors' seven vectors and the formation's six
+    (``(14, 1, n, 2)``), the states ``5n``, λ ``3n``, the reward terms ``4n``, the formation's environment row 6."""
+
+    def field(name: str, lo: int = 0, hi: int | None = None) -> list[int]:
+        off, size = _RECORD[name]
+        hi = size if hi is None else hi
+        return [_REC * i + off + k for i in range(n) for k in range(lo, hi)]
+
+    tail = _tail(n)
+
+    def span(name: str) -> list[int]:
+        off, size = tail[name]
+        return list(range(off, off + size))
+
+    order = field("torque") + field("e") + field("e_dot") + field("ce") + field("ce_dot") + span("sync")
+    order += span("sync_dot") + field("q_dot")
+    order += [x for k in range(0, 12, 2) for x in field("row", k, k + 2)]  # q, q̇, q̈, c, ċ, c̈ of the targets
+    order += field("state") + field("lagrange") + span("terms") + span("env")
+    return np.array(order, dtype=np.intp)
 
 
 def _gather(n: int) -> np.ndarray:
-    """Where each observation entry ``(N·OBS_DIM,)`` lies in the float64 buffer of :meth:`ScalarStep._step`."""
-    tail = 5 * n + _REC * n
-    sync, sync_dot, env, frac = tail, tail + 2 * n, tail + 8 * n, tail + 8 * n + 6
-    index = np.empty((n, OBS_DIM), dtype=np.intp)
+    """Where each observation entry ``(1, N, OBS_DIM)`` lies in the buffer of :meth:`ScalarStep._step`."""
+    tail = _tail(n)
+    sync, sync_dot, env, frac = tail["sync"][0], tail["sync_dot"][0], tail["env"][0], tail["frac"][0]
+    index = np.empty((1, n, OBS_DIM), dtype=np.intp)
     for i in range(n):
         j = (i - 1) % n
-        R, B = 5 * n + _REC * i + 15, 5 * n + _REC * i + 27
-        index[i] = [
-            5 * i + 3, 5 * i + 4, B, B + 1, B + 2, B + 3, B + 4, B + 5,
+        base = _REC * i
+        S, R, C, B = base, base + _RECORD["row"][0], base + _RECORD["trig"][0], base + _RECORD["body"][0]
+        index[0, i] = [
+            S + 3, S + 4, C, C + 1, B, B + 1, B + 2, B + 3,
             sync + 2 * i, sync + 2 * i + 1, sync + 2 * j, sync + 2 * j + 1,
             sync_dot + 2 * i, sync_dot + 2 * i + 1, sync_dot + 2 * j, sync_dot + 2 * j + 1,
-            B + 6, B + 7, B + 8, B + 9, R + 6, R + 7, R + 8, R + 9, R + 10, R + 11,
+            B + 4, B + 5, B + 6, B + 7, R + 6, R + 7, R + 8, R + 9, R + 10, R + 11,
             env + 2, env + 3, frac,
         ]  # fmt: skip
-    return index.reshape(-1)
+    return index

@@ -179,3 +179,22 @@ def test_the_pettingzoo_environment_takes_the_scalar_path():
     env = parallel_env("paper")
     env.reset(seed=0)
     assert (env.engine._scalar is not None) == AGREES
+
+
+@pytest.mark.skipif(not AGREES, reason="this CPU's math functions differ from numpy's: no scalar path")
+def test_bad_actions_raise_on_the_scalar_path_and_leave_the_engine_usable():
+    auto, _, ref = _three(make_config("paper"))
+    fresh = Engine(make_config("paper"), 1)
+    with pytest.raises(RuntimeError, match="reset"):
+        fresh.step(np.zeros((1, 4, 2)))
+    before = auto.robot_state.copy()
+    for bad, match in ((np.inf, "finite"), (-np.inf, "finite"), (np.nan, "finite")):
+        a = np.zeros((1, 4, 2))
+        a[0, 2, 1] = bad
+        with pytest.raises(ValueError, match=match):
+            auto.step(a)
+    with pytest.raises(ValueError, match="shape"):
+        auto.step(np.zeros((1, 3, 2)))
+    _same(auto.robot_state, before, "untouched")
+    a = np.full((1, 4, 2), 0.4)
+    _same(auto.step(a), ref.step(a), "after the errors")
