@@ -34,8 +34,7 @@ PATHS: dict[str, dict[str, bool]] = {
 #: time without its callees listed elsewhere); a path a part does not name has no such part
 PARTS: dict[str, dict[str, tuple[str, ...]]] = {
     "physics (RK4, accelerations)": {"reference": ("dynamics.py:integrate",),
-                                     "numpy fast path": ("engine.py:_integrate_rows",),
-                                     "scalar path": ("scalar.py:_physics",)},
+                                     "numpy fast path": ("engine.py:_integrate_rows",)},
     "formation": {"reference": ("formation.py:evaluate_formation",), "numpy fast path": ("fastpath.py:targets",),
                   "scalar path": ("scalar.py:_rows",)},
     "errors": {"reference": ("errors.py:compute_errors",)},
@@ -45,15 +44,14 @@ PARTS: dict[str, dict[str, tuple[str, ...]]] = {
                "numpy fast path": ("fastpath.py:_reward",), "scalar path": ("scalar.py:_reward",)},
     "Lagrange multipliers": {"reference": ("dynamics.py:lagrange_multipliers",),
                              "numpy fast path": ("fastpath.py:lagrange_multipliers",)},
-    "errors, observation, Lagrange multipliers (one loop)": {
-        "scalar path": ("scalar.py:_step", "-scalar.py:_physics", "-scalar.py:_rows", "-scalar.py:_reward",
-                        "-scalar.py:_commit"),
+    "physics, errors, observation, Lagrange multipliers (one loop per robot)": {
+        "scalar path": ("scalar.py:_step", "-scalar.py:_rows", "-scalar.py:_reward", "-scalar.py:_commit"),
     },
     "end-of-step checks": {
         "reference": ("engine.py:_result", "-reward.py:compute_reward", "-reward.py:worst_reward_where_non_finite"),
         "numpy fast path": ("engine.py:_result_fast", "-fastpath.py:evaluate", "-fastpath.py:lagrange_multipliers"),
     },
-    "results handed out (one array, views)": {"scalar path": ("scalar.py:_commit",)},
+    "results handed out (checks, one array, views)": {"scalar path": ("scalar.py:_commit",)},
     "info dicts": {path: ("env.py:_info_dict",) for path in PATHS},
 }  # fmt: skip
 

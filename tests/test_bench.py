@@ -120,7 +120,7 @@ def test_profile_step_splits_a_step_into_parts(capsys):
     assert "errors + observation (fused)" in fast and "observation" in ref and "observation" not in fast
     assert all(fast[k] >= 0 for k in fast if k != "rest") and fast["whole step"] > 0 and ref["whole step"] > 0
     if scalar_math_agrees():
-        assert "results handed out (one array, views)" in scalar and scalar["physics (RK4, accelerations)"] > 0
+        assert scalar["results handed out (checks, one array, views)"] > 0 and "errors" not in scalar
     else:
         assert scalar is None
     with pytest.raises(ValueError, match="path must be one of"):
