@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import FormationErrors
+from .events import EventOption
 from .fastpath import RowParams
 from .formation import FormationTargets
 from .observation import OBS_DIM
@@ -116,6 +117,9 @@ class ScalarStep:
             self.far = self.bound if math.isfinite(self.bound) else _FAR_DEFAULT
             self.far_field = float(w.far_field)
         self._params: _Params | None = None
+        #: the disturbance events, if any: a control step near one of them is handed to the numpy path
+        self.events: EventOption | None = next(iter(engine.options), None)  # type: ignore[assignment]
+        self._margin = 2.0 * self.dt
         self.table = engine._table
         #: the observation's entries in the step's float64 buffer
         self.gather = _gather(self.n)
@@ -125,11 +129,12 @@ class ScalarStep:
 
     @staticmethod
     def applies(engine: Engine) -> bool:
-        """Whether ``engine`` can take the scalar path (one environment, plain, tabulated) on this CPU."""
+        """Whether ``engine`` can take the scalar path (one environment, plain or with disturbance events only,
+        tabulated) on this CPU."""
         return (
             engine.batch_size == 1
             and engine.fast_path
-            and engine.plain_physics
+            and all(type(o) is EventOption for o in engine.options)  # events: only the steps none acts in
             and engine._fast_eval  # nothing that changes what is observed, no lateral motion
             and engine.config.integrator == "rk4"
             and engine._table is not None
@@ -164,6 +169,17 @@ class ScalarStep:
             tr, tl = tr * peak, tl * peak
         return tr, tl
 
+    def _near_event(self, t0: float) -> bool:
+        """Whether a drawn event may act during the control step that starts at ``t0`` (its physics steps at
+        ``t0 + s·dt``): its window ``[start, max(end, start + dt)]`` comes within two physics steps of the control
+        step's. Such a step goes through the events' hooks on the numpy path; in every other step they do nothing
+        (no force, no torque limit, no change of λ1), so the plain step here is the same step."""
+        lo, hi = t0 - self._margin, t0 + self.control_dt + self._margin
+        for kind, _, start, end, _, _ in self.events._table[0].tolist():  # type: ignore[union-attr]
+            if kind != 0 and start <= hi and max(end, start + self.dt) >= lo:
+                return True
+        return False
+
     def _rows(self, steps: int) -> tuple[list[list[float]], list[float]]:
         """The formation table's rows at control step ``steps`` as Python floats."""
         index, row = divmod(steps, self.table.BLOCK)
@@ -174,9 +190,11 @@ class ScalarStep:
         """The step's physics (clipping, torque saturation or the velocity loop, RK4 over the frame skip) and
         evaluation, robot by robot; the buffer's layout is :func:`_record_layout`'s."""
         eng, n = self.engine, self.n
+        steps = int(eng.step_count[0]) + 1
+        if self.events is not None and self._near_event((steps - 1) * self.control_dt):
+            return None
         params = self._robot_params().robot
         actions, states = action.tolist()[0], eng.robot_state.tolist()[0]
-        steps = int(eng.step_count[0]) + 1
         rows, env_row = self._rows(steps)
         (lo0, lo1), (hi0, hi1), (sc0, sc1) = self.low, self.high, self.scale
         dt, lim, skip, velocity = self.dt, self.limit, self.frame_skip, self.velocity

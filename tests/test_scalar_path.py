@@ -10,10 +10,13 @@ import pytest
 from sync_formation_env import Engine, make_config, parallel_env, scalar
 from sync_formation_env.config import RewardWeights
 from sync_formation_env.engine import TERMINATION_REASONS
+from sync_formation_env.events import EventFamily, EventSpec
 from sync_formation_env.formation import CircleCentre, FormationSpec, LemniscateCentre, Sinusoid
 from sync_formation_env.procedural import generate_formation
 from sync_formation_env.randomisation import DomainRandomisation
 from sync_formation_env.sensing import SensingSpec
+from sync_formation_env.slip import SlipSpec
+from sync_formation_env.tasks import make_task
 
 AGREES = scalar.scalar_math_agrees()
 
@@ -43,12 +46,29 @@ PLAIN = {
     ),  # fmt: skip
     "error_bound": lambda: make_config("paper", max_position_error=0.05, reward=RewardWeights.bounded()),
     "unlimited_torque": lambda: make_config("paper", torque_limit=math.inf, action_mode="physical"),
+    "events_short": lambda: make_config(  # every kind of event, and a new draw every 40 steps
+        "paper",
+        horizon=0.2,
+        reward=RewardWeights.bounded(),
+        events=EventSpec(
+            families=(
+                EventFamily("kick", (50.0, 200.0)),
+                EventFamily("wheel_fault", (0.0, 0.6)),
+                EventFamily("frozen"),
+                EventFamily("held_back", (100.0, 200.0)),
+            ),
+            count=(2, 3),
+            window=(0.0, 0.15),
+        ),
+    ),  # fmt: skip
+    "formation_vel_task": lambda: make_task("formation-vel-50ms-v0").config,
     "randomised_short": lambda: make_config(
         "paper", randomisation=DomainRandomisation(mass=(0.7, 1.3), wheel_radius=(0.9, 1.1)), horizon=0.2
     ),
 }
-#: configurations it does not take (an option that observes, the Euler integrator)
+#: configurations it does not take (an option that observes, one that acts on the physics, the Euler integrator)
 OTHER = {
+    "slip": lambda: make_config("paper", slip=SlipSpec(friction_coefficient=0.4)),
     "noisy_sensing": lambda: make_config("noisy", sensing=SensingSpec(position_noise=0.02, message_drop_prob=0.3)),
     "euler": lambda: make_config("paper", integrator="euler"),
 }
@@ -94,8 +114,26 @@ def test_scalar_path_equals_the_numpy_paths(name):
                 eng.reset([np.random.default_rng(100 + k)])
             _same(auto.last, ref.last, f"reset at {k}")
             _same(auto.params, ref.params, f"parameters at {k}")
-    if name in ("error_bound", "randomised_short"):
-        assert episodes >= 2  # the episode's end (and for randomisation new parameters) were crossed
+    if name in ("error_bound", "randomised_short", "events_short"):
+        assert episodes >= 2  # the episode's end (and new parameters or events) were crossed
+
+
+@pytest.mark.skipif(not AGREES, reason="this CPU's math functions differ from numpy's: no scalar path")
+@pytest.mark.parametrize("task_id", ["formation-vel-50ms-v0", "formation-torque-5ms-v0"])
+def test_event_steps_go_to_the_numpy_path_and_the_rest_stay_scalar(task_id, monkeypatch):
+    cfg = make_task(task_id).config
+    auto, _, ref = _three(cfg)
+    near = []
+    real = type(auto._scalar)._near_event
+    monkeypatch.setattr(type(auto._scalar), "_near_event", lambda self, t0: near.append(real(self, t0)) or near[-1])
+    rng = np.random.default_rng(2)
+    a = np.zeros((1, 4, 2))
+    for k in range(cfg.max_steps):
+        a = 0.9 * a + 0.1 * rng.uniform(-1, 1, a.shape)
+        _same(auto.step(a), ref.step(a), f"step {k}")
+        if auto.last.terminated[0] or auto.last.truncated[0]:
+            break
+    assert any(near) and not all(near)  # both kinds of step were taken
 
 
 def test_a_whole_episode_equals_the_reference():
