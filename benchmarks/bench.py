@@ -3,8 +3,9 @@
 What it measures (the ``paper`` scenario: N = 4 robots, RK4, dt = 5 ms, no frame skip):
 
 * the PettingZoo ``parallel_env``: environment steps per second with random actions (dicts in and out);
-  its AEC face (``sync_formation_v0.env()``, one agent per call) and the parallel environment of the task
-  ``paper-vel-50ms-v0`` (velocity interface, 50 ms control: ten physics steps per environment step);
+  its AEC face (``sync_formation_v0.env()``, one agent per call) and the parallel environments of the tasks
+  ``paper-vel-50ms-v0`` (velocity interface, 50 ms control: ten physics steps per environment step) and
+  ``formation-vel-50ms-v0`` (the same with disturbance events);
 * the batched engine (:class:`~sync_formation_env.engine.Engine`, the whole step: physics,
   formation, errors, observations, rewards) and :class:`~sync_formation_env.vector.BatchedEnv`
   (plus auto-reset and episode statistics): robot-steps per second for each ``B``;
@@ -55,6 +56,7 @@ _single_env = (
     importlib.import_module(".single_env", __package__) if __package__ else importlib.import_module("single_env")
 )
 MPE2_SPREAD_MODULES, POOL, TASK_ID = _single_env.MPE2_SPREAD_MODULES, _single_env.POOL, _single_env.TASK_ID
+FORMATION_TASK_ID = _single_env.FORMATION_TASK_ID
 aec_step, mpe2_spread_module, mpe2_step = _single_env.aec_step, _single_env.mpe2_spread_module, _single_env.mpe2_step
 pettingzoo_step, task_step = _single_env.pettingzoo_step, _single_env.task_step
 
@@ -110,6 +112,7 @@ class Results:
     mpe2_env_steps_per_s: float | None = None
     aec_env_steps_per_s: float | None = None  #: the AEC face: agent steps/s divided by N
     task_env_steps_per_s: float | None = None  #: the parallel environment of :data:`TASK_ID`
+    formation_task_env_steps_per_s: float | None = None  #: the parallel environment of :data:`FORMATION_TASK_ID`
     engine_b1_reference_robot_steps_per_s: float | None = None  #: B = 1 on the reference path
     engine_b1_numpy_fast_robot_steps_per_s: float | None = None  #: B = 1 on the numpy fast path (``scalar_path=False``)
     engine_b1_fast_robot_steps_per_s: float | None = (
@@ -301,18 +304,20 @@ def _single_env_pair(res: Results, s: BenchSettings) -> None:
     pz = pettingzoo_step(s)
     mpe = mpe2_step(s) if s.references else None
     aec, n_agents = aec_step(s)
-    task = task_step(s)
-    best_pz = best_mpe = best_aec = best_task = 0.0
+    task, formation = task_step(s), task_step(s, FORMATION_TASK_ID)
+    best_pz = best_mpe = best_aec = best_task = best_formation = 0.0
     for _ in range(s.repeats):
         best_pz = max(best_pz, _best_rate(pz, 1.0, s, repeats=1))
         if mpe is not None:
             best_mpe = max(best_mpe, _best_rate(mpe, 1.0, s, repeats=1))
         best_aec = max(best_aec, _best_rate(aec, 1.0 / n_agents, s, repeats=1))
         best_task = max(best_task, _best_rate(task, 1.0, s, repeats=1))
+        best_formation = max(best_formation, _best_rate(formation, 1.0, s, repeats=1))
     res.pettingzoo_env_steps_per_s = best_pz
     res.mpe2_env_steps_per_s = best_mpe if mpe is not None else None
     res.aec_env_steps_per_s = best_aec
     res.task_env_steps_per_s = best_task
+    res.formation_task_env_steps_per_s = best_formation
     if mpe is not None:
         res.notes["mpe2_module"] = mpe2_spread_module().__name__.split(".")[-1]
 
@@ -379,7 +384,9 @@ def format_table(res: Results) -> str:
         f"PettingZoo parallel_env (N=4, RK4): {_fmt(pz)} env-steps/s{vs_mpe(pz)}; "
         f"MPE2 {res.notes.get('mpe2_module', 'simple_spread')} (N=4, continuous): {mpe_txt} env-steps/s",
         f"AEC env (N=4): {_fmt(res.aec_env_steps_per_s)} env-steps/s{vs_mpe(res.aec_env_steps_per_s)}; "
-        f"task {TASK_ID}: {_fmt(res.task_env_steps_per_s)} env-steps/s{vs_mpe(res.task_env_steps_per_s)}",
+        f"task {TASK_ID}: {_fmt(res.task_env_steps_per_s)} env-steps/s{vs_mpe(res.task_env_steps_per_s)}; "
+        f"{FORMATION_TASK_ID}: {_fmt(res.formation_task_env_steps_per_s)} env-steps/s"
+        f"{vs_mpe(res.formation_task_env_steps_per_s)}",
         f"engine B=1: {res.notes.get('engine_b1_path', 'its own path')} {_fmt(fast)} robot-steps/s, numpy fast path "
         f"{_fmt(mid)}, reference path {_fmt(ref)} (same run: {fast / ref:.2f}× the reference)"
         if fast and ref and mid
@@ -392,18 +399,20 @@ def format_table(res: Results) -> str:
 
 
 #: the core rates of one version, in the order a comparison reports them
-CORE_METRICS = ("engine", "batched_autoreset", "pettingzoo")
+CORE_METRICS = ("engine", "batched_autoreset", "pettingzoo", "formation_task")
 
 
 def core_rates(s: BenchSettings) -> dict[str, Any]:
     """The core rates of the importable ``sync_formation_env``: engine and auto-resetting BatchedEnv
-    robot-steps/s per ``B``, PettingZoo env-steps/s, and the package's location."""
+    robot-steps/s per ``B``, env-steps/s of the PettingZoo environment and of :data:`FORMATION_TASK_ID`'s, and
+    the package's location."""
     import sync_formation_env
 
     out: dict[str, Any] = {"package": str(Path(sync_formation_env.__file__).resolve().parent)}
     out["engine"] = {B: _engine(B, s) for B in s.sizes}
     out["batched_autoreset"] = {B: _batched_autoreset(B, s) for B in s.sizes}
     out["pettingzoo"] = {1: _best_rate(pettingzoo_step(s), 1.0, s)}
+    out["formation_task"] = {1: _best_rate(task_step(s, FORMATION_TASK_ID), 1.0, s)}
     return out
 
 

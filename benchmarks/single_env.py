@@ -15,12 +15,14 @@ from sync_formation_env.env import SyncFormationEnv
 if TYPE_CHECKING:
     from benchmarks.bench import BenchSettings
 
-__all__ = ["MPE2_SPREAD_MODULES", "POOL", "TASK_ID", "aec_step", "mpe2_spread_module", "mpe2_step", "pettingzoo_step",
+__all__ = ["FORMATION_TASK_ID", "MPE2_SPREAD_MODULES", "POOL", "TASK_ID", "aec_step", "mpe2_spread_module", "mpe2_step", "pettingzoo_step",
            "task_step"]  # fmt: skip
 
 POOL = 64  #: pre-drawn random action sets, cycled
 #: the task environment timed beside MPE2 (velocity interface, 50 ms control)
 TASK_ID = "paper-vel-50ms-v0"
+#: the formation task timed beside it (the same interface, with disturbance events)
+FORMATION_TASK_ID = "formation-vel-50ms-v0"
 
 
 def pettingzoo_step(s: BenchSettings) -> Callable[[int], None]:
@@ -61,11 +63,11 @@ def aec_step(s: BenchSettings, max_cycles: int | None = None) -> tuple[Callable[
     return step, len(env.possible_agents)
 
 
-def task_step(s: BenchSettings) -> Callable[[int], None]:
-    """A step function of the parallel environment of :data:`TASK_ID` (random actions, reset at episode end)."""
+def task_step(s: BenchSettings, task_id: str = TASK_ID) -> Callable[[int], None]:
+    """A step function of the parallel environment of ``task_id`` (random actions, reset at episode end)."""
     from sync_formation_env.tasks import make_task
 
-    env = make_task(TASK_ID).parallel_env()
+    env = make_task(task_id).parallel_env()
     env.reset(seed=s.seed)
     rng = np.random.default_rng(s.seed)
     agents = list(env.possible_agents)

@@ -132,9 +132,10 @@ class Engine:
         (:mod:`~sync_formation_env.fastpath`) when ``B·N <=`` :data:`~sync_formation_env.fastpath.FAST_PATH_MAX_ROBOTS`;
         ``False``: always the reference kernels; ``True``: the fast path at any ``B`` (both give the same
         numbers bit for bit; the choice is only speed, and is for tests and measurements).
-    :param scalar_path: ``None`` (default): one plain environment (``B = 1``, no option, RK4, a built-in formation)
-        is stepped in Python floats (:mod:`~sync_formation_env.scalar`) where this CPU's math functions equal
-        numpy's; ``False``: never; ``True``: required (a ``ValueError`` where it does not apply). The same numbers.
+    :param scalar_path: ``None`` (default): one environment (``B = 1``, no option but the disturbance events, RK4,
+        a built-in formation) is stepped in Python floats (:mod:`~sync_formation_env.scalar`) where this CPU's math
+        functions equal numpy's; ``False``: never; ``True``: required (a ``ValueError`` where it does not apply).
+        The same numbers.
 
     Arrays kept per environment (batch axis first): ``robot_state`` ``(B, N, 5)``, ``params`` (the
     actual, possibly randomised, robot parameters, each ``(B, N)``), ``param_factors`` (the drawn
@@ -197,7 +198,7 @@ class Engine:
         scalar = scalar_path is not False and ScalarStep.applies(self)
         if scalar_path and not scalar:
             raise ValueError(
-                "scalar_path=True needs B = 1, the fast path, plain RK4 physics, no observing option, "
+                "scalar_path=True needs B = 1, the fast path, RK4, no option but the disturbance events, "
                 "a tabulated formation and math functions equal to numpy's on this CPU"
             )
         #: the single-environment scalar path (:mod:`~sync_formation_env.scalar`), or ``None`` where it does not apply

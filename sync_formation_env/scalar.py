@@ -2,21 +2,23 @@
 
 At ``B = 1`` every array of a step holds a handful of numbers, and even the fused numpy calls of
 :mod:`~sync_formation_env.fastpath` cost more in their fixed overhead than the arithmetic. For one
-plain environment (no option, the RK4 integrator, a tabulated formation) the
+environment with no option but the disturbance events, the RK4 integrator and a tabulated formation, the
 :class:`~sync_formation_env.engine.Engine` therefore computes a step's physics, errors, observation,
 reward and Lagrange multipliers robot by robot in Python floats (:class:`ScalarStep`) and hands the
-results out as views of one array.
+results out as views of one new array.
 
 Python floats are IEEE doubles, and every operation here is the same operation on the same operands,
 in the same order, as :mod:`~sync_formation_env.fastpath` (which equals the reference kernels), so the
 numbers are equal bit for bit, with one condition: ``math.sin``, ``math.cos`` and ``math.expm1`` must give
 what numpy's ufuncs give. That holds where numpy's float64 loops call the C library (as on CPUs without
-AVX-512), not where it uses SIMD kernels of its own; :func:`scalar_math_agrees` compares the two on a
-fixed probe of values once per process, and the engine takes this path only where they agree.
+AVX-512), not necessarily where it uses SIMD kernels of its own; :func:`scalar_math_agrees` compares the two on
+a fixed probe of values once per process, and the engine takes this path only where they agree.
 
-A step in which anything is not finite, or an error leaves its bound (the episode ends), is not handed
-out from here: :meth:`ScalarStep.step` returns ``None`` having changed nothing, and the engine computes
-the step again on the numpy path (same numbers, and the reference's handling of non-finite values).
+A step that this path does not compute is handed back: :meth:`ScalarStep.step` returns ``None`` having changed
+nothing, and the engine computes the step on the numpy path (the same numbers, and the reference's handling).
+That is a step in which anything is not finite or would overflow float32, one in which an error leaves its
+bound (the episode ends), one with an action that is not finite (the engine raises), and one within two physics
+steps of a drawn disturbance event (:mod:`~sync_formation_env.events`: its hooks act there and nowhere else).
 """
 
 from __future__ import annotations
@@ -83,18 +85,20 @@ def _per_component(x: float | np.ndarray) -> tuple[float, float]:
 
 
 class ScalarStep:
-    """:meth:`Engine.step <sync_formation_env.engine.Engine.step>` of one plain environment in Python floats.
+    """:meth:`Engine.step <sync_formation_env.engine.Engine.step>` of one environment in Python floats.
 
-    :param engine: an engine with ``batch_size == 1``, plain physics, no observing option, no lateral motion,
-        the RK4 integrator and a :class:`~sync_formation_env.fastpath.FormationTable`
-        (:meth:`applies`).
+    :param engine: an engine with ``batch_size == 1``, no option but the disturbance events, the RK4 integrator
+        and a :class:`~sync_formation_env.fastpath.FormationTable` (:meth:`applies`).
     :param result: the engine's :class:`~sync_formation_env.engine.StepResult` (passed in: the engine imports
         this module).
     """
 
     def __init__(self, engine: Engine, result: type[StepResult]) -> None:
         if not self.applies(engine):
-            raise ValueError("ScalarStep needs one plain RK4 environment with a tabulated formation (see applies())")
+            raise ValueError(
+                "ScalarStep needs one RK4 environment with no option but events and a tabulated "
+                "formation (see applies())"
+            )
         cfg = engine.config
         self.engine = engine
         self._result_type = result

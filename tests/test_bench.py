@@ -42,6 +42,7 @@ def test_bench_compare_alternates_two_package_roots(capsys):
     bench_compare.main([str(root), "--sizes", "1", "--seconds", "0.01", "--repeats", "1", "--rounds", "2"])
     out = capsys.readouterr().out
     assert "| batched_autoreset | 1 |" in out and "| engine | 1 |" in out and "| pettingzoo | 1 |" in out
+    assert "| formation_task | 1 |" in out
 
 
 def test_bench_compare_needs_a_package_root(tmp_path):
