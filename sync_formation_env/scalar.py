@@ -80,6 +80,7 @@ class _Params:
 
 
 def _per_component(x: float | np.ndarray) -> tuple[float, float]:
+    """An action bound or scale (a number, or one per action component) as two floats."""
     arr = np.broadcast_to(np.asarray(x, dtype=float), (2,))
     return float(arr[0]), float(arr[1])
 
@@ -152,8 +153,8 @@ class ScalarStep:
         return self._params
 
     def step(self, action: np.ndarray) -> StepResult | None:
-        """One step under the action ``(1, N, 2)`` (float64); ``None`` (the engine unchanged) when an action entry
-        is not finite (the engine raises), the step is not finite throughout or an error leaves its bound."""
+        """One step under the action ``(1, N, 2)`` (float64); ``None`` (the engine unchanged) when the step is one
+        this path hands back (see the module's docstring: a non-finite action or step, an episode's end, an event)."""
         try:
             return self._step(action)
         except (ArithmeticError, ValueError):  # e.g. math.sin(inf): the numpy path computes and reports it
