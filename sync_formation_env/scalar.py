@@ -132,6 +132,15 @@ class ScalarStep:
         self.size = _layout_size(self.n)
         self.packer = struct.Struct(f"={self.size}d")
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["packer"]  # a struct.Struct does not pickle: rebuilt from the size
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.packer = struct.Struct(f"={self.size}d")
+
     @staticmethod
     def applies(engine: Engine) -> bool:
         """Whether ``engine`` can take the scalar path (one environment, plain or with disturbance events only,

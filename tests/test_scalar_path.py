@@ -236,3 +236,20 @@ def test_bad_actions_raise_on_the_scalar_path_and_leave_the_engine_usable():
     _same(auto.robot_state, before, "untouched")
     a = np.full((1, 4, 2), 0.4)
     _same(auto.step(a), ref.step(a), "after the errors")
+
+
+def test_an_environment_on_the_scalar_path_pickles_and_copies():
+    import copy
+    import pickle
+
+    env = parallel_env("paper")
+    env.reset(seed=0)
+    a = {k: np.full(2, 0.3, dtype=np.float32) for k in env.agents}
+    env.step(a)
+    for make in (lambda e: pickle.loads(pickle.dumps(e)), copy.deepcopy):
+        twin = make(env)
+        assert (twin.engine._scalar is not None) == AGREES
+        for _ in range(3):
+            mine, theirs = env.step(a)[0], twin.step(a)[0]
+        for k in mine:
+            _same(mine[k], theirs[k], k)
