@@ -337,7 +337,7 @@ _RECORD = {
     "state": (0, 5), "torque": (5, 2), "lagrange": (7, 3), "e": (10, 2), "e_dot": (12, 2), "ce": (14, 2),
     "ce_dot": (16, 2), "q_dot": (18, 2), "row": (20, 12), "trig": (32, 2), "body": (34, 8),
 }  # fmt: skip
-_REC = 42
+_REC = sum(size for _, size in _RECORD.values())  # 42
 
 
 def _tail(n: int) -> dict[str, tuple[int, int]]:
@@ -349,7 +349,7 @@ def _tail(n: int) -> dict[str, tuple[int, int]]:
 
 def _layout_size(n: int) -> int:
     """Doubles in the buffer of :meth:`ScalarStep._step`: ``n`` records of :data:`_REC`, then :func:`_tail`."""
-    return _REC * n + 8 * n + 7
+    return _tail(n)["frac"][0] + 1
 
 
 def _field_order(n: int) -> np.ndarray:

@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from test_small_batch_path import CONFIGS, _same  # the same configurations and bit-for-bit comparison
 
 from sync_formation_env import Engine, make_config, parallel_env, scalar
 from sync_formation_env.config import RewardWeights
 from sync_formation_env.engine import TERMINATION_REASONS
 from sync_formation_env.events import EventFamily, EventSpec
-from sync_formation_env.formation import CircleCentre, FormationSpec, LemniscateCentre, Sinusoid
-from sync_formation_env.procedural import generate_formation
 from sync_formation_env.randomisation import DomainRandomisation
 from sync_formation_env.sensing import SensingSpec
 from sync_formation_env.slip import SlipSpec
@@ -22,30 +21,10 @@ AGREES = scalar.scalar_math_agrees()
 
 #: configurations the scalar path takes (on a CPU whose math functions equal numpy's)
 PLAIN = {
-    "paper": lambda: make_config("paper"),
-    "asymmetric_moving": lambda: make_config(
-        "asymmetric",
-        init_position_noise=0.3,
-        init_heading_noise=0.5,
-        formation=FormationSpec(
-            power=Sinusoid(1.5, 0.8, 3.0),
-            a=Sinusoid(3.0, 0.5, 2.0),
-            b=2.0,
-            centre=CircleCentre(),
-            phi=make_config("asymmetric").formation.phi,
-        ),
-    ),  # fmt: skip
-    "bounded_velocity_50ms": lambda: make_config(
-        "paper", reward=RewardWeights.bounded(), action_interface="velocity", frame_skip=10
-    ),
+    **{name: CONFIGS[name] for name in ("paper", "asymmetric_moving", "bounded_velocity_50ms", "procedural",
+                                        "lemniscate_frame_skip", "error_bound", "unlimited_torque")},  # fmt: skip
     "velocity_unlimited": lambda: make_config("paper", action_interface="velocity", torque_limit=math.inf),
     "quadratic": lambda: make_config("paper", reward=RewardWeights()),
-    "procedural": lambda: generate_formation(1_000_003),
-    "lemniscate_frame_skip": lambda: make_config(
-        "paper", formation=FormationSpec(centre=LemniscateCentre()), frame_skip=3
-    ),  # fmt: skip
-    "error_bound": lambda: make_config("paper", max_position_error=0.05, reward=RewardWeights.bounded()),
-    "unlimited_torque": lambda: make_config("paper", torque_limit=math.inf, action_mode="physical"),
     "events_short": lambda: make_config(  # every kind of event, and a new draw every 40 steps
         "paper",
         horizon=0.2,
@@ -72,17 +51,6 @@ OTHER = {
     "noisy_sensing": lambda: make_config("noisy", sensing=SensingSpec(position_noise=0.02, message_drop_prob=0.3)),
     "euler": lambda: make_config("paper", integrator="euler"),
 }
-
-
-def _same(a, b, where=""):
-    if isinstance(a, tuple):
-        assert type(a) is type(b), where
-        for name, x, y in zip(getattr(a, "_fields", range(len(a))), a, b, strict=True):
-            _same(x, y, f"{where}.{name}")
-        return
-    a, b = np.asarray(a), np.asarray(b)
-    assert a.dtype == b.dtype and a.shape == b.shape, where
-    assert a.tobytes() == b.tobytes() or np.array_equal(a, b, equal_nan=True), where
 
 
 def _three(cfg):
